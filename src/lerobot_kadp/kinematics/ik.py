@@ -1,0 +1,238 @@
+"""Whole-body inverse kinematics from node targets to joints, solved with mink.
+
+The problem is the paper's F_ik: minimise sum_i lambda_i ||FK_i(q) - p_i||^2 subject to
+the joint limits. mink linearises it around the current q and solves one QP per
+iteration (a Levenberg-Marquardt step that respects the limits), which we repeat until
+the mean node error is below a tolerance, the step stalls, or an iteration cap.
+
+All nodes form ONE mink task (:class:`NodePositionTask`): stacking their position
+errors and Jacobians once per iteration is what makes this several times cheaper than
+one FrameTask per node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from lerobot_kadp.kinematics.model import KinematicModel
+from lerobot_kadp.kinematics.seeding import SequentialAxisSeed
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Settings of the node IK.
+
+    Args:
+        tolerance: stop once the mean node error is below this (metres).
+        max_iterations: cap on mink iterations per start.
+        step_tolerance: stop once the largest joint step is below this (rad): a minimum.
+        lm_damping: mink's Levenberg-Marquardt scale; large errors get damped steps,
+            which keeps unreachable targets from throwing the arm around.
+        damping: constant Tikhonov damping of every step.
+        restart_residual: a solve that ends above this mean node error (metres) is tried
+            again from the cold-start seeds, and the best answer is kept.
+        random_restarts: number of extra, deterministic random starts for cold solves.
+        solver: QP solver name, as qpsolvers knows it.
+    """
+
+    tolerance: float = 1e-5
+    max_iterations: int = 50
+    step_tolerance: float = 1e-7
+    lm_damping: float = 1.0
+    damping: float = 1e-9
+    restart_residual: float = 1e-2
+    random_restarts: int = 8
+    solver: str = "daqp"
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Answer of :meth:`NodeIK.solve`; arrays keep the targets' leading dimensions.
+
+    Attributes:
+        q: joints (..., num_joints), always finite and inside the limits.
+        residual: mean node distance FK(q) to target, metres (...,).
+        iterations: mink iterations spent, all starts included (...,).
+    """
+
+    q: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+
+
+class NodePositionTask(mink.Task):
+    """All node positions as one mink task, each node weighted by its lambda.
+
+    The error is FK(q) - p stacked over nodes (3 rows each) and the Jacobian the
+    stacked site position Jacobians, so one task costs one pass over the nodes.
+    """
+
+    def __init__(self, model: mujoco.MjModel, site_ids: np.ndarray, weights: np.ndarray, lm_damping: float):
+        super().__init__(cost=np.repeat(np.sqrt(weights), 3), gain=1.0, lm_damping=lm_damping)
+        self._site_ids = site_ids
+        self._jacobian = np.zeros((3 * len(site_ids), model.nv))
+        self.target = np.zeros((len(site_ids), 3))
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        return (configuration.data.site_xpos[self._site_ids] - self.target).ravel()
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        for k, site_id in enumerate(self._site_ids):
+            mujoco.mj_jacSite(
+                configuration.model, configuration.data, self._jacobian[3 * k : 3 * k + 3], None, int(site_id)
+            )
+        return self._jacobian
+
+
+class NodeIK:
+    """Node IK for one kinematic model; not thread-safe (it owns one MjData)."""
+
+    def __init__(
+        self,
+        kinematic_model: KinematicModel,
+        home: np.ndarray,
+        node_weights: np.ndarray | None = None,
+        options: IKOptions | None = None,
+    ) -> None:
+        self.options = options or IKOptions()
+        self._model = kinematic_model.model
+        self._site_ids = kinematic_model.node_site_ids
+        self.num_nodes = len(self._site_ids)
+        self.num_joints = self._model.nq
+        self.lower = kinematic_model.lower
+        self.upper = kinematic_model.upper
+        self.home = np.clip(np.asarray(home, dtype=np.float64), self.lower, self.upper)
+        weights = np.ones(self.num_nodes) if node_weights is None else np.asarray(node_weights, dtype=float)
+        if weights.shape != (self.num_nodes,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+            raise ValueError(f"node_weights must be {self.num_nodes} finite values >= 0, got {node_weights!r}")
+        if not np.any(weights > 0):
+            raise ValueError("node_weights must give at least one node a positive weight")
+        self.node_weights = weights
+        self._configuration = mink.Configuration(self._model)
+        self._task = NodePositionTask(self._model, self._site_ids, weights, self.options.lm_damping)
+        self._limits = [mink.ConfigurationLimit(self._model, gain=1.0)]
+        self._seed = SequentialAxisSeed(self._model, self._site_ids)
+        rng = np.random.default_rng(0)
+        self._random_starts = rng.uniform(self.lower, self.upper, size=(self.options.random_restarts, self.num_joints))
+
+    # ------------------------------------------------------------------ validation
+    def _validate(self, nodes: np.ndarray, q_init: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        expected = f"(..., {self.num_nodes}, 3)"
+        nodes = np.asarray(nodes, dtype=np.float64)
+        if nodes.ndim < 2 or nodes.shape[-2:] != (self.num_nodes, 3):
+            raise ValueError(f"IK targets must have shape {expected}, got {nodes.shape}")
+        if not np.all(np.isfinite(nodes)):
+            raise ValueError(f"IK targets of shape {expected} must be finite; got NaN or inf")
+        if q_init is None:
+            return nodes, None
+        q_init = np.asarray(q_init, dtype=np.float64)
+        leading = nodes.shape[:-2]
+        if q_init.shape[-1:] != (self.num_joints,):
+            raise ValueError(
+                f"q_init must have shape (..., {self.num_joints}) matching targets {leading}, got {q_init.shape}"
+            )
+        try:
+            q_init = np.broadcast_to(q_init, (*leading, self.num_joints))
+        except ValueError:
+            raise ValueError(
+                f"q_init of shape {q_init.shape} does not broadcast to the targets' leading dims {leading}"
+            ) from None
+        if not np.all(np.isfinite(q_init)):
+            raise ValueError(f"q_init of shape (..., {self.num_joints}) must be finite; got NaN or inf")
+        return nodes, q_init
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, nodes: np.ndarray, q_init: np.ndarray | None = None, chain: bool = False) -> IKResult:
+        """Solve every target in a batch ``(..., num_nodes, 3)``.
+
+        Args:
+            nodes: node targets in the base frame, metres.
+            q_init: warm start, shape ``(..., num_joints)`` or broadcastable to it; None
+                means a cold start from the closed-form seed (and restarts).
+            chain: treat the last leading axis as time (an action chunk): frame t starts
+                from the answer of frame t-1, frame 0 from ``q_init``.
+        """
+        nodes, q_init = self._validate(nodes, q_init)
+        leading = nodes.shape[:-2]
+        if chain and len(leading) == 0:
+            raise ValueError(f"chain=True needs targets of shape (..., T, {self.num_nodes}, 3)")
+        flat_nodes = nodes.reshape(-1, self.num_nodes, 3)
+        flat_init = None if q_init is None else q_init.reshape(-1, self.num_joints)
+        q = np.empty((len(flat_nodes), self.num_joints))
+        residual = np.empty(len(flat_nodes))
+        iterations = np.empty(len(flat_nodes), dtype=np.int64)
+        horizon = leading[-1] if chain else 1
+        for i, target in enumerate(flat_nodes):
+            if chain and i % horizon != 0:
+                start = q[i - 1]
+            else:
+                start = None if flat_init is None else flat_init[i]
+            q[i], residual[i], iterations[i] = self.solve_one(target, start)
+        return IKResult(
+            q=q.reshape(*leading, self.num_joints),
+            residual=residual.reshape(leading),
+            iterations=iterations.reshape(leading),
+        )
+
+    def solve_one(self, target: np.ndarray, q_init: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+        """One already-validated target ``(num_nodes, 3)``: (q, residual, iterations)."""
+        self._task.target[:] = target
+        if q_init is not None:
+            best_q, best_residual, spent = self._descend(np.clip(q_init, self.lower, self.upper))
+            if best_residual <= self.options.restart_residual:
+                return best_q, best_residual, spent
+        else:
+            best_q, best_residual, spent = None, np.inf, 0
+        for start in self._cold_starts(target):
+            q, residual, used = self._descend(start)
+            spent += used
+            if residual < best_residual:
+                best_q, best_residual = q, residual
+            if best_residual <= self.options.restart_residual:
+                break
+        return best_q, best_residual, spent
+
+    def _cold_starts(self, target: np.ndarray):
+        yield self._seed(target, self.node_weights, self.home)
+        yield self.home
+        yield from self._random_starts
+
+    def _descend(self, q0: np.ndarray) -> tuple[np.ndarray, float, int]:
+        """Iterate mink from ``q0``; returns the best feasible point met and its residual."""
+        options = self.options
+        configuration = self._configuration
+        configuration.update(q0)
+        residual = self._residual()
+        best_q, best_residual = configuration.q.copy(), residual
+        iteration = 0
+        while residual > options.tolerance and iteration < options.max_iterations:
+            try:
+                step = mink.solve_ik(
+                    configuration,
+                    [self._task],
+                    dt=1.0,
+                    solver=options.solver,
+                    damping=options.damping,
+                    limits=self._limits,
+                )
+            except mink.NoSolutionFound:
+                break
+            iteration += 1
+            if not np.all(np.isfinite(step)):
+                break
+            q = np.clip(configuration.q + step, self.lower, self.upper)
+            configuration.update(q)
+            residual = self._residual()
+            if residual < best_residual:
+                best_q, best_residual = q, residual
+            if np.max(np.abs(step)) < options.step_tolerance:
+                break
+        return best_q, best_residual, iteration
+
+    def _residual(self) -> float:
+        errors = self._configuration.data.site_xpos[self._site_ids] - self._task.target
+        return float(np.mean(np.linalg.norm(errors, axis=1)))
