@@ -29,23 +29,29 @@ class IKOptions:
     Args:
         tolerance: stop once the mean node error is below this (metres).
         max_iterations: cap on mink iterations per start.
-        step_tolerance: stop once the largest joint step is below this (rad): a minimum.
+        stall_tolerance: stop once an iteration improves the mean node error by less than
+            this fraction: a local minimum, or the closest the arm gets to an
+            unreachable target.
         lm_damping: mink's Levenberg-Marquardt scale; large errors get damped steps,
             which keeps unreachable targets from throwing the arm around.
         damping: constant Tikhonov damping of every step.
-        restart_residual: a solve that ends above this mean node error (metres) is tried
-            again from the cold-start seeds, and the best answer is kept.
+        restart_residual: a cold solve whose closed-form seed ends above this mean node
+            error (metres) is tried again from home and from random starts, and the best
+            answer is kept. Warm starts are trusted (they are the policy's hot path),
+            unless ``restart_warm`` is set.
         random_restarts: number of extra, deterministic random starts for cold solves.
+        restart_warm: also restart warm solves that end above ``restart_residual``.
         solver: QP solver name, as qpsolvers knows it.
     """
 
     tolerance: float = 1e-5
     max_iterations: int = 50
-    step_tolerance: float = 1e-7
-    lm_damping: float = 1.0
+    stall_tolerance: float = 1e-3
+    lm_damping: float = 0.1
     damping: float = 1e-9
-    restart_residual: float = 1e-2
-    random_restarts: int = 8
+    restart_residual: float = 1e-3
+    random_restarts: int = 4
+    restart_warm: bool = False
     solver: str = "daqp"
 
 
@@ -183,7 +189,7 @@ class NodeIK:
         self._task.target[:] = target
         if q_init is not None:
             best_q, best_residual, spent = self._descend(np.clip(q_init, self.lower, self.upper))
-            if best_residual <= self.options.restart_residual:
+            if not self.options.restart_warm or best_residual <= self.options.restart_residual:
                 return best_q, best_residual, spent
         else:
             best_q, best_residual, spent = None, np.inf, 0
@@ -226,10 +232,10 @@ class NodeIK:
                 break
             q = np.clip(configuration.q + step, self.lower, self.upper)
             configuration.update(q)
-            residual = self._residual()
+            previous, residual = residual, self._residual()
             if residual < best_residual:
                 best_q, best_residual = q, residual
-            if np.max(np.abs(step)) < options.step_tolerance:
+            if previous - residual < options.stall_tolerance * previous:
                 break
         return best_q, best_residual, iteration
 
