@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import pytorch_kinematics as pk
 import torch
 
@@ -30,7 +32,8 @@ class NodeForwardKinematics:
     def _chain_for(self, device: torch.device, dtype: torch.dtype) -> pk.Chain:
         key = (device, dtype)
         if key not in self._chains:
-            self._chains[key] = self._chain.to(device=device, dtype=dtype)
+            # Chain.to() converts in place, so every (device, dtype) gets its own copy.
+            self._chains[key] = copy.deepcopy(self._chain).to(device=device, dtype=dtype)
         return self._chains[key]
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,1 @@
+"""Console scripts of lerobot-kadp."""

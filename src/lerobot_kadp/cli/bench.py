@@ -1,0 +1,60 @@
+"""``kadp-bench``: benchmark commands that print a table, or JSON with ``--json``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from lerobot_kadp.kinematics.registry import known_node_sets, known_robots
+
+
+def _add_kinematics_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("kinematics", help="FK throughput, IK latency, accuracy and safety")
+    parser.add_argument("--robot", default="panda", choices=known_robots())
+    parser.add_argument("--nodes", default="node8")
+    parser.add_argument("--samples", type=int, default=300, help="targets for the single-solve figures")
+    parser.add_argument("--chunks", type=int, default=50, help="16-frame chunks to time")
+    parser.add_argument("--safety-targets", type=int, default=10_000)
+    parser.add_argument("--fk-batch", type=int, default=4096)
+    parser.add_argument("--ik-mlp", type=Path, default=None, help="evaluate this IK-MLP file instead of training one")
+    parser.add_argument("--ik-mlp-steps", type=int, default=3000, help="training steps when no --ik-mlp is given")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="kadp-bench", description=__doc__)
+    parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    parser.add_argument("--output", type=Path, default=None, help="also write the JSON figures to this file")
+    subparsers = parser.add_subparsers(dest="benchmark", required=True)
+    _add_kinematics_parser(subparsers)
+    args = parser.parse_args(argv)
+
+    if args.benchmark == "kinematics":
+        if args.nodes not in known_node_sets(args.robot):
+            parser.error(f"unknown node set {args.nodes!r}; known: {known_node_sets(args.robot)}")
+        from lerobot_kadp.benchmarks.kinematics import format_kinematics_table, run_kinematics_benchmark
+
+        figures = run_kinematics_benchmark(
+            robot_name=args.robot,
+            nodes=args.nodes,
+            samples=args.samples,
+            chunks=args.chunks,
+            safety_targets=args.safety_targets,
+            fk_batch=args.fk_batch,
+            ik_mlp_path=args.ik_mlp,
+            ik_mlp_steps=args.ik_mlp_steps,
+        )
+        text = format_kinematics_table(figures)
+    else:  # pragma: no cover - argparse rejects unknown sub-commands
+        parser.error(f"unknown benchmark {args.benchmark}")
+
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(figures, indent=2))
+    print(json.dumps(figures) if args.json else text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""The console scripts, run for real in subprocesses on small settings."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def script(name: str) -> str:
+    found = shutil.which(name, path=str(Path(sys.executable).parent))
+    assert found, f"console script {name} is not installed next to {sys.executable}"
+    return found
+
+
+def run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_bench_kinematics_prints_json_figures(tmp_path):
+    out = tmp_path / "figures.json"
+    done = run(
+        script("kadp-bench"), "--json", "--output", str(out), "kinematics",
+        "--samples", "20", "--chunks", "3", "--safety-targets", "90", "--fk-batch", "64", "--ik-mlp-steps", "5",
+    )
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert json.loads(out.read_text()) == figures
+    assert figures["safety"]["targets"] >= 90
+    assert figures["safety"]["limit_violations"] == 0 and figures["safety"]["non_finite"] == 0
+    assert figures["ik"]["cold_single"]["recovery_rate"] >= 0.9
+    assert figures["ik"]["warm_single"]["median_ms"] > 0
+    assert figures["ik"]["reference_mink_loop"]["median_ms"] > 0
+
+
+def test_bench_kinematics_table_names_the_reference():
+    done = run(
+        script("kadp-bench"), "kinematics",
+        "--samples", "10", "--chunks", "2", "--safety-targets", "30", "--fk-batch", "32", "--ik-mlp-steps", "2",
+    )
+    assert done.returncode == 0, done.stderr
+    assert "reference mink loop" in done.stdout
+    assert "IK-MLP" in done.stdout
+
+
+def test_bench_rejects_unknown_node_set():
+    done = run(script("kadp-bench"), "kinematics", "--nodes", "node9")
+    assert done.returncode == 2
+    assert "node8" in done.stderr
+
+
+def test_train_ik_mlp_writes_a_loadable_file_and_never_overwrites(tmp_path):
+    from lerobot_kadp.kinematics.ik_mlp import IKMLP
+
+    out = tmp_path / "mlp" / "panda_node8.safetensors"
+    args = [script("kadp-train-ik-mlp"), "--output", str(out), "--steps", "20", "--batch-size", "64",
+            "--hidden-dim", "32", "--no-progress"]
+    done = run(*args)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["output"] == str(out) and report["joint_mae_rad"] > 0
+    before = out.read_bytes()
+    assert IKMLP.load(out).settings.hidden_dim == 32
+
+    again = run(*args)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert out.read_bytes() == before

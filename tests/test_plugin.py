@@ -1,0 +1,41 @@
+"""LeRobot discovers the plugin the way its CLIs do, and the config validates names."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+
+def test_kadp_policy_type_known_after_lerobot_plugin_discovery():
+    script = (
+        "from lerobot.configs.policies import PreTrainedConfig\n"
+        "from lerobot.utils.import_utils import register_third_party_plugins\n"
+        "assert 'kadp' not in PreTrainedConfig.get_known_choices()\n"
+        "register_third_party_plugins()\n"
+        "print(sorted(PreTrainedConfig.get_known_choices()))\n"
+        "print(PreTrainedConfig.get_choice_class('kadp').__name__)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "'kadp'" in done.stdout
+    assert "KADPConfig" in done.stdout
+
+
+def test_config_defaults_follow_the_paper():
+    from lerobot_kadp import KADPConfig
+
+    config = KADPConfig(device="cpu")
+    assert config.type == "kadp"
+    assert (config.n_obs_steps, config.horizon, config.n_action_steps) == (2, 8, 4)
+    assert config.action_delta_indices == list(range(-1, 7))
+    optimizer = config.get_optimizer_preset()
+    assert optimizer.lr == 1e-4 and optimizer.weight_decay == 1e-6
+
+
+def test_config_rejects_unknown_node_set():
+    from lerobot_kadp import KADPConfig
+
+    with pytest.raises(ValueError, match="known node sets"):
+        KADPConfig(device="cpu", nodes="node4")
