@@ -39,9 +39,11 @@ class IKMLPSettings:
 class IKMLP(nn.Module):
     """Nodes ``(..., num_nodes, 3)`` -> joints ``(..., num_joints)`` in radians.
 
-    Inputs are centred and scaled by fixed workspace statistics and outputs predicted
-    in joint-limit-normalised units, both stored as buffers so that the module is
-    self-contained.
+    Inputs are centred and scaled by fixed workspace statistics (buffers, so that the
+    module is self-contained). The network predicts (cos q, sin q) per joint and the
+    angle is their atan2: most Panda joints turn almost a full circle, and an angle
+    regressed directly would have to jump across the unreachable gap of the circle,
+    which made the fit several times worse.
     """
 
     def __init__(self, settings: IKMLPSettings, num_nodes: int, lower: torch.Tensor, upper: torch.Tensor):
@@ -55,22 +57,28 @@ class IKMLP(nn.Module):
             nn.Mish(),
             nn.Linear(width, width),
             nn.Mish(),
-            nn.Linear(width, num_joints),
+            nn.Linear(width, 2 * num_joints),
         )
         self.register_buffer("joint_center", (upper + lower) / 2)
         self.register_buffer("joint_half_range", (upper - lower) / 2)
         self.register_buffer("node_center", torch.zeros(num_nodes, 3))
         self.register_buffer("node_scale", torch.ones(()))
 
-    def forward_normalized(self, nodes: torch.Tensor) -> torch.Tensor:
-        """Joints in [-1, 1] units of their limits (the policy's joint-space coordinates)."""
+    def forward_cos_sin(self, nodes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The raw prediction: (cos q, sin q), each ``(..., num_joints)``."""
         if nodes.shape[-2:] != (self.num_nodes, 3):
             raise ValueError(f"IK-MLP expects nodes of shape (..., {self.num_nodes}, 3), got {tuple(nodes.shape)}")
         x = ((nodes - self.node_center) / self.node_scale).flatten(-2)
-        return self.layers(x)
+        cos_sin = self.layers(x)
+        return cos_sin[..., : self.joint_center.numel()], cos_sin[..., self.joint_center.numel() :]
 
     def forward(self, nodes: torch.Tensor) -> torch.Tensor:
-        return self.joint_center + self.joint_half_range * self.forward_normalized(nodes)
+        cos, sin = self.forward_cos_sin(nodes)
+        return torch.atan2(sin, cos)
+
+    def forward_normalized(self, nodes: torch.Tensor) -> torch.Tensor:
+        """Joints in units of their limits, [-1, 1] inside them (the policy's joint coordinates)."""
+        return (self.forward(nodes) - self.joint_center) / self.joint_half_range
 
     @classmethod
     def for_robot(cls, robot: RobotKinematics, hidden_dim: int = 512) -> IKMLP:
@@ -202,14 +210,13 @@ def train_ik_mlp(
     schedule = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda step: 0.5 * (1 + math.cos(math.pi * min(step, steps) / steps))
     )
-    half_range = module.joint_half_range
     bar = tqdm(range(steps), desc="IK-MLP", disable=not progress, unit="step")
     for _ in bar:
         q = _sample_batch(robot, batch_size, generator, joints_tensor, dataset_fraction)
         with torch.no_grad():
             nodes = robot.fk(q)
-        target = (q - module.joint_center) / half_range
-        loss = torch.nn.functional.mse_loss(module.forward_normalized(nodes), target)
+        cos, sin = module.forward_cos_sin(nodes)
+        loss = torch.nn.functional.mse_loss(cos, torch.cos(q)) + torch.nn.functional.mse_loss(sin, torch.sin(q))
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

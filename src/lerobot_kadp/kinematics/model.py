@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from importlib import resources
-from importlib.resources.abc import Traversable
+import importlib.util
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,8 +25,18 @@ _COMMENT = re.compile(r"<!--.*?-->", flags=re.S)
 _INCLUDE_WRAPPER = re.compile(r"</?mujocoinclude>")
 
 
-def _asset_root(description: RobotDescription) -> Traversable:
-    root = resources.files(description.asset_package).joinpath(description.asset_dir)
+def _asset_root(description: RobotDescription) -> Path:
+    """The model folder inside the installed package, found without importing it.
+
+    (Importing gymnasium-robotics registers dozens of environments and prints warnings.)
+    """
+    spec = importlib.util.find_spec(description.asset_package)
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError(
+            f"Robot {description.name!r}: package {description.asset_package!r} that ships its model "
+            "is not installed"
+        )
+    root = Path(next(iter(spec.submodule_search_locations))) / description.asset_dir
     if not root.is_dir():
         raise FileNotFoundError(
             f"Robot {description.name!r}: model folder {description.asset_dir!r} not found in the "
@@ -35,7 +45,7 @@ def _asset_root(description: RobotDescription) -> Traversable:
     return root
 
 
-def _inline_includes(text: str, root: Traversable) -> str:
+def _inline_includes(text: str, root: Path) -> str:
     """Replace MJCF ``<include>`` elements by the files' contents.
 
     MuJoCo resolves includes against the main file's folder on disk, which a model
@@ -49,7 +59,7 @@ def _inline_includes(text: str, root: Traversable) -> str:
     return _INCLUDE.sub(substitute, text)
 
 
-def _walk_files(folder: Traversable, prefix: str) -> dict[str, bytes]:
+def _walk_files(folder: Path, prefix: str) -> dict[str, bytes]:
     files: dict[str, bytes] = {}
     for entry in folder.iterdir():
         name = f"{prefix}/{entry.name}"
