@@ -71,3 +71,50 @@ def test_train_ik_mlp_writes_a_loadable_file_and_never_overwrites(tmp_path):
     again = run(*args)
     assert again.returncode == 2 and "--overwrite" in again.stderr
     assert out.read_bytes() == before
+
+
+def make_joint_dataset(root: Path, state_key: str = "observation.state") -> None:
+    """A two-episode LeRobot dataset of Panda joints around home (7 joints + gripper)."""
+    import numpy as np
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_kadp.kinematics import load_robot
+
+    home = load_robot().home
+    names = [f"joint{i}" for i in range(1, 8)] + ["gripper"]
+    features = {
+        state_key: {"dtype": "float32", "shape": (8,), "names": names},
+        "action": {"dtype": "float32", "shape": (8,), "names": names},
+    }
+    dataset = LeRobotDataset.create("local/joints", fps=10, features=features, root=root, use_videos=False)
+    for episode in range(2):
+        for t in range(6):
+            state = np.append(home + 0.02 * (t + episode), 0.04).astype(np.float32)
+            dataset.add_frame({state_key: state, "action": state, "task": "wave"})
+        dataset.save_episode()
+    dataset.finalize()
+
+
+def test_train_ik_mlp_mixes_in_a_datasets_joints(tmp_path):
+    root = tmp_path / "dataset"
+    make_joint_dataset(root)
+    out = tmp_path / "mlp.safetensors"
+    done = run(
+        script("kadp-train-ik-mlp"), "--output", str(out), "--steps", "10", "--batch-size", "32",
+        "--hidden-dim", "16", "--no-progress", "--dataset-repo-id", "local/joints", "--dataset-root", str(root),
+    )
+    assert done.returncode == 0, done.stderr
+    assert out.is_file()
+
+
+def test_train_ik_mlp_names_the_missing_dataset_feature(tmp_path):
+    root = tmp_path / "dataset"
+    make_joint_dataset(root, state_key="observation.joints")
+    out = tmp_path / "mlp.safetensors"
+    done = run(
+        script("kadp-train-ik-mlp"), "--output", str(out), "--steps", "10", "--no-progress",
+        "--dataset-repo-id", "local/joints", "--dataset-root", str(root),
+    )
+    assert done.returncode == 2
+    assert "error: Dataset 'local/joints' has no 'observation.state' feature" in done.stderr
+    assert not out.exists()

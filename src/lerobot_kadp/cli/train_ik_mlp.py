@@ -64,7 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     robot = load_robot(args.robot, args.nodes)
     joints = None
     if args.dataset_repo_id is not None:
-        joints = dataset_joints(args.dataset_repo_id, args.dataset_root, robot.num_joints)
+        try:
+            joints = dataset_joints(args.dataset_repo_id, args.dataset_root, robot.num_joints)
+        except (ValueError, FileNotFoundError) as error:
+            print(f"kadp-train-ik-mlp: error: {error}", file=sys.stderr)
+            return 2
     module, accuracy, seconds = train_ik_mlp(
         robot,
         steps=args.steps,
