@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import torch
 
-from lerobot_kadp.benchmarks.timing import summarize_ms, time_each
+from lerobot_kadp.benchmarks.timing import summarize_ms, time_each, time_interleaved
 from lerobot_kadp.kinematics import RobotKinematics, load_robot
 from lerobot_kadp.kinematics.ik_mlp import IKMLP, evaluate_ik_mlp, train_ik_mlp
 from lerobot_kadp.kinematics.model import NODE_SITE_PREFIX
@@ -102,14 +102,14 @@ def _ik_figures(robot: RobotKinematics, samples: int, chunks: int, tolerance: fl
     start, targets = _warm_targets(robot, samples, noise=0.05, seed=20)
     solver = robot.ik_solver
     solver.solve(targets[:5], start[:5])  # warm-up
+    reference = ReferenceMinkLoop(robot, tolerance, solver.options.max_iterations)
     warm_results = [solver.solve(t, q) for t, q in zip(targets, start)]
-    warm_times = time_each(solver.solve, list(zip(targets, start)))
     warm_residual = np.array([float(r.residual) for r in warm_results])
     warm_iterations = np.array([int(r.iterations) for r in warm_results])
-
-    reference = ReferenceMinkLoop(robot, tolerance, solver.options.max_iterations)
     reference_residual = np.array([reference.solve(t, q)[1] for t, q in zip(targets, start)])
-    reference_times = time_each(reference.solve, list(zip(targets, start)))
+    warm_times, reference_times = time_interleaved(
+        solver.solve, reference.solve, list(zip(targets, start))
+    )
 
     truth = robot.random_configurations(samples, margin=0.05, seed=21)
     cold_targets = robot.fk(torch.as_tensor(truth)).numpy()
