@@ -1,0 +1,23 @@
+"""gym_kadp: whole-arm MuJoCo Panda tasks with point-cloud observations.
+
+Importing the package registers ``gym_kadp/<Task>-v0`` with gymnasium.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+TASKS: dict[str, tuple[str, int]] = {
+    "PickCube-v0": ("gym_kadp.tasks.pick_cube:PickCubeEnv", 100),
+}
+"""Task name -> (entry point, step limit at 10 Hz)."""
+
+
+def _register_all() -> None:
+    for task, (entry_point, max_steps) in TASKS.items():
+        env_id = f"gym_kadp/{task}"
+        if env_id not in registry:
+            register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps)
+
+
+_register_all()

@@ -1,0 +1,255 @@
+"""The gymnasium environment shared by every gym_kadp Panda task.
+
+A task subclass adds its objects to the scene, randomises them from the episode's seed
+and says when the episode is a success; this class owns everything else: the action
+interface (:mod:`gym_kadp.control`), 10 Hz control with physics substeps, observations
+(joints, ray-cast point cloud, optional camera frames) and contact accounting.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from gym_kadp.control import JointTargetController
+from gym_kadp.pointcloud import RayCastPointCloud
+from gym_kadp.scene import (
+    DEFAULT_CAMERAS,
+    ROBOT_VISUAL_GROUP,
+    TASK_GROUP,
+    CameraSpec,
+    build_scene,
+)
+
+CONTROL_PERIOD = 0.1
+OBS_TYPES = ("pointcloud", "pointcloud_pixels")
+GRIPPER_OPEN = 0.04
+GRIPPER_CLOSED = 0.0
+HAND_BODIES = ("panda0_link7", "panda0_leftfinger", "panda0_rightfinger")
+
+
+class PandaTaskEnv(gym.Env):
+    """A whole-arm Panda task with point-cloud observations.
+
+    Args:
+        obs_type: ``"pointcloud"`` (``agent_pos`` + ``pointcloud``) or
+            ``"pointcloud_pixels"`` (also ``pixels``, one RGB frame per pixel camera).
+        num_points: points in ``pointcloud`` after farthest point sampling.
+        pointcloud_cameras: cameras the depth rays are cast from.
+        pointcloud_resolution: (width, height) of each depth camera.
+        include_robot: keep the robot's own surface in the point cloud.
+        pixel_cameras: cameras rendered into ``pixels`` (and the first one by ``render``).
+        image_size: (width, height) of rendered frames.
+        render_mode: only ``"rgb_array"``.
+        cameras: the scene's camera set (positions and views).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_PERIOD))}
+    task_description: str = ""
+    max_episode_steps: int = 100
+
+    def __init__(
+        self,
+        obs_type: str = "pointcloud",
+        num_points: int = 1024,
+        pointcloud_cameras: tuple[str, ...] = ("front", "left", "right"),
+        pointcloud_resolution: tuple[int, int] = (64, 64),
+        include_robot: bool = False,
+        pixel_cameras: tuple[str, ...] = ("front",),
+        image_size: tuple[int, int] = (128, 128),
+        render_mode: str | None = "rgb_array",
+        cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS,
+    ) -> None:
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        spec, self.robot_description = build_scene(tuple(cameras))
+        self._build_task(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._substeps = int(round(CONTROL_PERIOD / self.model.opt.timestep))
+        self._index_robot()
+
+        groups = (TASK_GROUP, ROBOT_VISUAL_GROUP) if include_robot else (TASK_GROUP,)
+        width, height = pointcloud_resolution
+        self.pointcloud_sensor = RayCastPointCloud(
+            self.model, tuple(pointcloud_cameras), width, height, num_points, groups
+        )
+        self.pixel_cameras = tuple(pixel_cameras)
+        for name in self.pixel_cameras:
+            if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
+                raise ValueError(f"Unknown pixel camera {name!r}; known: {[c.name for c in cameras]}")
+        self.image_size = image_size
+        self._renderer: mujoco.Renderer | None = None
+
+        description = self.robot_description
+        self.controller = JointTargetController(
+            self.joint_lower, self.joint_upper, np.asarray(description.velocity_limits),
+            CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED,
+        )
+        num_joints = len(description.joint_names)
+        self.action_space = spaces.Box(
+            low=np.append(self.joint_lower, 0.0).astype(np.float32),
+            high=np.append(self.joint_upper, 1.0).astype(np.float32),
+            dtype=np.float32,
+        )
+        observation = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(num_joints + 1,), dtype=np.float32),
+            "pointcloud": spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32),
+        }
+        if obs_type == "pointcloud_pixels":
+            w, h = image_size
+            observation["pixels"] = spaces.Dict(
+                {name: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for name in self.pixel_cameras}
+            )
+        self.observation_space = spaces.Dict(observation)
+        self._steps = 0
+        self._contact_steps = {"arm": 0, "robot_scene": 0}
+
+    # ------------------------------------------------------------------ task hooks
+    def _build_task(self, spec: mujoco.MjSpec) -> None:
+        """Add the task's objects and fixtures (geoms in TASK_GROUP) to the scene."""
+        raise NotImplementedError
+
+    def _randomize(self, rng: np.random.Generator) -> None:
+        """Place the task's objects for a new episode (data is reset, robot at home)."""
+        raise NotImplementedError
+
+    def _is_success(self) -> bool:
+        raise NotImplementedError
+
+    manipulated_bodies: tuple[str, ...] = ()
+    """Bodies the robot is meant to touch; contacts with them are not scene contacts."""
+
+    # ------------------------------------------------------------------ set-up
+    def _index_robot(self) -> None:
+        model, description = self.model, self.robot_description
+        joint_ids = [model.joint(name).id for name in description.joint_names]
+        self.arm_qpos = np.array([model.jnt_qposadr[j] for j in joint_ids])
+        self.arm_qvel = np.array([model.jnt_dofadr[j] for j in joint_ids])
+        self.joint_lower = model.jnt_range[joint_ids, 0].copy()
+        self.joint_upper = model.jnt_range[joint_ids, 1].copy()
+        finger_ids = [model.joint(name).id for name in description.frozen_joints]
+        self.finger_qpos = np.array([model.jnt_qposadr[j] for j in finger_ids])
+        actuated = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
+        self.arm_actuators = np.array([actuated[j] for j in joint_ids])
+        self.finger_actuators = np.array([actuated[j] for j in finger_ids])
+        base = model.body(description.base_body).id
+        robot_bodies = {b for b in range(model.nbody) if self._descends_from(b, base)}
+        hand_bodies = {model.body(name).id for name in HAND_BODIES}
+        self.robot_geom = np.isin(model.geom_bodyid, list(robot_bodies))
+        self.arm_geom = np.isin(model.geom_bodyid, list(robot_bodies - hand_bodies))
+        manipulated = [model.body(name).id for name in self.manipulated_bodies]
+        self.manipulated_geom = np.isin(model.geom_bodyid, manipulated)
+        self.home = np.asarray(description.home, dtype=np.float64)
+
+    def _descends_from(self, body: int, ancestor: int) -> bool:
+        while body > 0:
+            if body == ancestor:
+                return True
+            body = int(self.model.body_parentid[body])
+        return False
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.arm_qpos] = self.home
+        self.data.qpos[self.finger_qpos] = GRIPPER_OPEN
+        self._randomize(self.np_random)
+        mujoco.mj_forward(self.model, self.data)
+        self.controller.reset(self.home)
+        self.data.ctrl[self.arm_actuators] = self.home
+        self.data.ctrl[self.finger_actuators] = GRIPPER_OPEN
+        self._steps = 0
+        self._contact_steps = {"arm": 0, "robot_scene": 0}
+        return self._observation(), self._info(success=False)
+
+    def step(self, action: np.ndarray):
+        arm_target, finger_target = self.controller(action)
+        self.data.ctrl[self.arm_actuators] = arm_target
+        self.data.ctrl[self.finger_actuators] = finger_target
+        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+        self._steps += 1
+        success = bool(self._is_success())
+        return self._observation(), 0.0 + success, success, False, self._info(success)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        return self._render_camera(self.pixel_cameras[0])
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------ observation
+    @property
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self.arm_qpos].copy()
+
+    @property
+    def gripper_opening(self) -> float:
+        """Distance between the fingers (metres): 0 closed, 0.08 fully open."""
+        return float(np.sum(self.data.qpos[self.finger_qpos]))
+
+    def _observation(self) -> dict[str, Any]:
+        observation = {
+            "agent_pos": np.append(self.joint_positions, self.gripper_opening).astype(np.float32),
+            "pointcloud": self.pointcloud_sensor(self.data),
+        }
+        if self.obs_type == "pointcloud_pixels":
+            observation["pixels"] = {name: self._render_camera(name) for name in self.pixel_cameras}
+        return observation
+
+    def _render_camera(self, camera: str) -> np.ndarray:
+        if self._renderer is None:
+            width, height = self.image_size
+            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
+    # ------------------------------------------------------------------ contacts
+    def contact_counts(self) -> dict[str, int]:
+        """Contacts now between the arm (no hand) / the whole robot and the scene."""
+        arm = robot_scene = 0
+        for contact in self.data.contact[: self.data.ncon]:
+            g1, g2 = contact.geom1, contact.geom2
+            if self.robot_geom[g1] == self.robot_geom[g2]:
+                continue
+            other = g2 if self.robot_geom[g1] else g1
+            robot = g1 if self.robot_geom[g1] else g2
+            if self.manipulated_geom[other]:
+                continue
+            robot_scene += 1
+            arm += int(self.arm_geom[robot])
+        return {"arm": arm, "robot_scene": robot_scene}
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        counts = self.contact_counts()
+        for key, value in counts.items():
+            self._contact_steps[key] += int(value > 0)
+        return {
+            "is_success": success,
+            "arm_scene_contacts": counts["arm"],
+            "robot_scene_contacts": counts["robot_scene"],
+            "arm_scene_contact_steps": self._contact_steps["arm"],
+            "robot_scene_contact_steps": self._contact_steps["robot_scene"],
+        }
+
+    # ------------------------------------------------------------------ helpers for tasks
+    def body_contact(self, body_a: str, body_b: str) -> bool:
+        a, b = self.model.body(body_a).id, self.model.body(body_b).id
+        for contact in self.data.contact[: self.data.ncon]:
+            pair = {int(self.model.geom_bodyid[contact.geom1]), int(self.model.geom_bodyid[contact.geom2])}
+            if pair == {a, b}:
+                return True
+        return False

@@ -1,0 +1,89 @@
+"""The expert interface and the loop that runs an expert for one episode."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gym_kadp.experts.planner import ArmPlanner
+
+GRIPPER_OPEN_COMMAND = 0.0
+GRIPPER_CLOSE_COMMAND = 1.0
+
+
+class ScriptedExpert:
+    """Plans a whole episode from the task's true initial state, then replays it.
+
+    Subclasses implement :meth:`plan`, returning joint targets (T, 7) and gripper
+    commands (T,); :meth:`act` then returns one action per step and holds the last one.
+    """
+
+    def __init__(self, planner: ArmPlanner | None = None) -> None:
+        self.planner = planner or ArmPlanner()
+        self._actions = np.zeros((0, 8), dtype=np.float32)
+        self._step = 0
+
+    def plan(self, env) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def reset(self, env) -> None:
+        joints, gripper = self.plan(env.unwrapped)
+        self._actions = np.column_stack([joints, gripper]).astype(np.float32)
+        self._step = 0
+
+    def act(self, observation: dict) -> np.ndarray:
+        action = self._actions[min(self._step, len(self._actions) - 1)]
+        self._step += 1
+        return action.copy()
+
+
+@dataclass
+class Segment:
+    """Helper to build plans: append joint paths with a constant gripper command."""
+
+    joints: list[np.ndarray] = field(default_factory=list)
+    gripper: list[float] = field(default_factory=list)
+
+    def add(self, path: np.ndarray, gripper: float) -> np.ndarray:
+        path = np.atleast_2d(path)
+        self.joints.extend(path)
+        self.gripper.extend([gripper] * len(path))
+        return path[-1]
+
+    def hold(self, q: np.ndarray, steps: int, gripper: float) -> np.ndarray:
+        return self.add(np.repeat(q[None], steps, axis=0), gripper)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.joints), np.asarray(self.gripper)
+
+
+@dataclass
+class EpisodeRecord:
+    observations: list[dict]
+    actions: list[np.ndarray]
+    success: bool
+    infos: list[dict]
+
+
+def run_episode(
+    env, expert: ScriptedExpert, seed: int, on_step: Callable[[dict, np.ndarray], None] | None = None
+) -> EpisodeRecord:
+    """Run one episode to success or the step limit; observations precede their actions."""
+    observation, info = env.reset(seed=seed)
+    expert.reset(env)
+    observations, actions, infos = [], [], []
+    success = False
+    while True:
+        action = expert.act(observation)
+        observations.append(observation)
+        actions.append(action)
+        if on_step is not None:
+            on_step(observation, action)
+        observation, _, terminated, truncated, info = env.step(action)
+        infos.append(info)
+        success = bool(info["is_success"])
+        if terminated or truncated:
+            break
+    return EpisodeRecord(observations, actions, success, infos)

@@ -1,0 +1,115 @@
+"""Whole-arm motion planning for the scripted experts, with mink.
+
+Experts think in poses of the gripper (the ``end_effector`` site of the Panda model)
+plus a posture (a preferred joint configuration that decides what the elbow and the
+rest of the arm do), solve them with mink on the same kinematic model the policy
+uses, and execute joint paths with minimum-jerk timing, so that demonstrations are
+smooth and consistent from episode to episode.
+"""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+
+from lerobot_kadp.kinematics import load_robot
+
+END_EFFECTOR_SITE = "end_effector"
+
+
+def top_down_rotation(yaw: float) -> np.ndarray:
+    """Gripper pointing down, fingers closing along the horizontal direction yaw + 90 deg."""
+    x = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def forward_rotation(yaw: float = 0.0, roll: float = 0.0) -> np.ndarray:
+    """Gripper pointing horizontally along ``yaw``; fingers horizontal when roll = 0."""
+    z = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    x = np.array([0.0, 0.0, -1.0])
+    y = np.cross(z, x)
+    if roll:
+        c, s = np.cos(roll), np.sin(roll)
+        x, y = c * x + s * y, -s * x + c * y
+    return np.column_stack([x, y, z])
+
+
+def minimum_jerk(q_from: np.ndarray, q_to: np.ndarray, steps: int) -> np.ndarray:
+    """``steps`` joint targets from q_from (exclusive) to q_to (inclusive), min-jerk timed."""
+    t = np.arange(1, steps + 1) / steps
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    return q_from + s[:, None] * (q_to - q_from)
+
+
+class ArmPlanner:
+    """Pose IK (mink FrameTask + PostureTask under joint limits) and joint paths."""
+
+    def __init__(self, robot: str = "panda", control_period: float = 0.1, speed_fraction: float = 0.35) -> None:
+        self.robot = load_robot(robot, "node8")
+        model = self.robot.kinematic_model.model
+        self.model = model
+        self.configuration = mink.Configuration(model)
+        self.ee_task = mink.FrameTask(
+            END_EFFECTOR_SITE, "site", position_cost=1.0, orientation_cost=0.3, lm_damping=1e-3
+        )
+        self.posture_task = mink.PostureTask(model, cost=1e-3)
+        self.limits = [mink.ConfigurationLimit(model)]
+        self.control_period = control_period
+        self.max_speed = self.robot.velocity_limits * speed_fraction
+
+    def solve_pose(
+        self,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        q_seed: np.ndarray,
+        posture: np.ndarray | None = None,
+        iterations: int = 300,
+        tolerance: float = 5e-4,
+    ) -> np.ndarray:
+        """Joints placing the gripper at (position, rotation), near ``posture``."""
+        configuration = self.configuration
+        configuration.update(np.clip(q_seed, self.robot.lower, self.robot.upper))
+        target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), np.asarray(position))
+        self.ee_task.set_target(target)
+        self.posture_task.set_target(np.asarray(q_seed if posture is None else posture, dtype=float))
+        tasks = [self.ee_task, self.posture_task]
+        for _ in range(iterations):
+            error = self.ee_task.compute_error(configuration)
+            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:]) < 10 * tolerance:
+                break
+            velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.limits)
+            configuration.integrate_inplace(0.5 * velocity, 1.0)
+        return np.clip(configuration.q, self.robot.lower, self.robot.upper)
+
+    def gripper_position(self, q: np.ndarray) -> np.ndarray:
+        self.configuration.update(q)
+        return self.configuration.get_transform_frame_to_world(END_EFFECTOR_SITE, "site").translation()
+
+    def steps_for(self, q_from: np.ndarray, q_to: np.ndarray, minimum_seconds: float = 0.5) -> int:
+        """Control steps for a min-jerk move that keeps every joint under its speed budget."""
+        # A min-jerk profile peaks at 1.875x its average speed.
+        seconds = max(minimum_seconds, float(np.max(1.875 * np.abs(q_to - q_from) / self.max_speed)))
+        return max(1, int(np.ceil(seconds / self.control_period)))
+
+    def joint_move(self, q_from: np.ndarray, q_to: np.ndarray, minimum_seconds: float = 0.5) -> np.ndarray:
+        return minimum_jerk(q_from, q_to, self.steps_for(q_from, q_to, minimum_seconds))
+
+    def linear_move(
+        self,
+        q_from: np.ndarray,
+        position_to: np.ndarray,
+        rotation: np.ndarray,
+        seconds: float,
+        posture: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Straight-line gripper motion, solved waypoint by waypoint (warm-started)."""
+        steps = max(1, int(np.ceil(seconds / self.control_period)))
+        start = self.gripper_position(q_from)
+        t = np.arange(1, steps + 1) / steps
+        s = 10 * t**3 - 15 * t**4 + 6 * t**5
+        path, q = [], q_from
+        for fraction in s:
+            q = self.solve_pose(start + fraction * (position_to - start), rotation, q, posture, iterations=60)
+            path.append(q)
+        return np.asarray(path)

@@ -1,0 +1,96 @@
+"""Point clouds from fixed depth cameras by ray casting: no OpenGL needed.
+
+Each camera casts one ray per pixel with ``mujoco.mj_multiRay`` against the geom groups
+that are part of the task (see :mod:`gym_kadp.scene`), so the floor, the table and (by
+default) the robot are segmented out for free. Hits from all cameras are merged and
+downsampled to a fixed number of points by farthest point sampling (fpsample).
+"""
+
+from __future__ import annotations
+
+import fpsample
+import mujoco
+import numpy as np
+
+
+class RayCastPointCloud:
+    """Fixed cameras of a compiled model, turned into a point-cloud sensor.
+
+    Args:
+        model: compiled model holding the named cameras.
+        camera_names: which cameras to use.
+        width, height: rays per camera (the depth image's resolution).
+        num_points: points returned after farthest point sampling.
+        geom_groups: the geom groups rays may hit.
+        max_distance: hits farther than this from the camera are dropped (metres).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        camera_names: tuple[str, ...],
+        width: int,
+        height: int,
+        num_points: int,
+        geom_groups: tuple[int, ...],
+        max_distance: float = 4.0,
+    ) -> None:
+        if width < 1 or height < 1 or num_points < 1:
+            raise ValueError(f"width, height and num_points must be positive, got {width}, {height}, {num_points}")
+        self._model = model
+        self._camera_ids = []
+        for name in camera_names:
+            camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            if camera_id < 0:
+                known = [model.camera(i).name for i in range(model.ncam)]
+                raise ValueError(f"Unknown camera {name!r}; the scene has {known}")
+            self._camera_ids.append(camera_id)
+        self.num_points = num_points
+        self._rays = width * height
+        self._max_distance = max_distance
+        self._mask = np.zeros(6, dtype=np.uint8)
+        self._mask[list(geom_groups)] = 1
+        self._local_directions = [self._pixel_directions(model.cam_fovy[i], width, height) for i in self._camera_ids]
+        self._geom_id = np.zeros(self._rays, dtype=np.int32)
+        self._distance = np.zeros(self._rays, dtype=np.float64)
+
+    @staticmethod
+    def _pixel_directions(fovy_degrees: float, width: int, height: int) -> np.ndarray:
+        """Unit ray directions through pixel centres, in the camera frame (looks along -z)."""
+        focal = (height / 2) / np.tan(np.deg2rad(fovy_degrees) / 2)
+        u = (np.arange(width) - width / 2 + 0.5) / focal
+        v = (np.arange(height) - height / 2 + 0.5) / focal
+        uu, vv = np.meshgrid(u, -v)
+        directions = np.stack([uu.ravel(), vv.ravel(), -np.ones(uu.size)], axis=1)
+        return directions / np.linalg.norm(directions, axis=1, keepdims=True)
+
+    def hits(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """All ray hits ``(M, 3)`` in the world frame and the geom id each ray hit."""
+        points, geoms = [], []
+        for camera_id, local in zip(self._camera_ids, self._local_directions):
+            origin = data.cam_xpos[camera_id].copy()
+            directions = local @ data.cam_xmat[camera_id].reshape(3, 3).T
+            mujoco.mj_multiRay(
+                self._model, data, origin, directions.ravel(), self._mask, 1, -1,
+                self._geom_id, self._distance, None, self._rays, self._max_distance,
+            )
+            hit = self._distance >= 0
+            points.append(origin + directions[hit] * self._distance[hit, None])
+            geoms.append(self._geom_id[hit].copy())
+        return np.concatenate(points), np.concatenate(geoms)
+
+    def __call__(self, data: mujoco.MjData) -> np.ndarray:
+        """``(num_points, 3)`` float32 point cloud; zeros if no camera sees anything."""
+        points, _ = self.hits(data)
+        return downsample(points, self.num_points)
+
+
+def downsample(points: np.ndarray, count: int) -> np.ndarray:
+    """Exactly ``count`` points: farthest point sampling, or repeats when there are fewer."""
+    if len(points) == 0:
+        return np.zeros((count, 3), dtype=np.float32)
+    if len(points) <= count:
+        index = np.resize(np.arange(len(points)), count)
+        return points[index].astype(np.float32)
+    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), count, h=5, start_idx=0)
+    return points[np.asarray(index, dtype=np.int64)].astype(np.float32)

@@ -1,0 +1,1 @@
+"""The gym_kadp tasks, one module each."""

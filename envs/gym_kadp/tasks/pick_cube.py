@@ -1,0 +1,83 @@
+"""PickCube-v0: lift a cube placed anywhere in a 20 cm x 20 cm square.
+
+Randomisation: the cube's centre is uniform in x in [0.4, 0.6], y in [-0.1, 0.1] (metres,
+robot base frame), yaw 0. Success: the cube's bottom is at least 5 cm above the table
+while both fingers touch it (lifted and held, not pushed or tossed).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from gym_kadp.base import PandaTaskEnv
+from gym_kadp.scene import TASK_GROUP
+
+CUBE_HALF_SIZE = 0.02
+WORKSPACE_CENTER = np.array([0.5, 0.0])
+WORKSPACE_HALF_WIDTH = 0.1
+LIFT_HEIGHT = 0.05
+
+
+class PickCubeEnv(PandaTaskEnv):
+    task_description = "Pick up the red cube and lift it."
+    max_episode_steps = 100
+    manipulated_bodies = ("cube",)
+
+    def __init__(self, cube_xy: tuple[float, float] | None = None, **kwargs) -> None:
+        """``cube_xy`` pins the cube's position (the paper's placement protocol)."""
+        self.cube_xy = None if cube_xy is None else np.asarray(cube_xy, dtype=np.float64)
+        if self.cube_xy is not None and self.cube_xy.shape != (2,):
+            raise ValueError(f"cube_xy must be (x, y), got {cube_xy!r}")
+        super().__init__(**kwargs)
+        self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube_free").id]
+
+    def _build_task(self, spec: mujoco.MjSpec) -> None:
+        cube = spec.worldbody.add_body(name="cube", pos=[0.5, 0.0, CUBE_HALF_SIZE])
+        cube.add_freejoint(name="cube_free")
+        cube.add_geom(
+            name="cube", type=mujoco.mjtGeom.mjGEOM_BOX, size=[CUBE_HALF_SIZE] * 3, mass=0.05,
+            rgba=[0.85, 0.15, 0.15, 1.0], group=TASK_GROUP, friction=[1.5, 0.01, 0.001],
+        )
+
+    def _randomize(self, rng: np.random.Generator) -> None:
+        offset = rng.uniform(-WORKSPACE_HALF_WIDTH, WORKSPACE_HALF_WIDTH, size=2)
+        xy = self.cube_xy if self.cube_xy is not None else WORKSPACE_CENTER + offset
+        self.data.qpos[self._cube_qpos : self._cube_qpos + 7] = [xy[0], xy[1], CUBE_HALF_SIZE, 1, 0, 0, 0]
+
+    @property
+    def cube_position(self) -> np.ndarray:
+        return self.data.qpos[self._cube_qpos : self._cube_qpos + 3].copy()
+
+    def _is_success(self) -> bool:
+        lifted = self.cube_position[2] - CUBE_HALF_SIZE >= LIFT_HEIGHT
+        held = self.body_contact("cube", "panda0_leftfinger") and self.body_contact("cube", "panda0_rightfinger")
+        return bool(lifted and held)
+
+
+def placement_grid(points_per_side: int) -> np.ndarray:
+    """Evenly spaced cube positions over the square, ``(points_per_side**2, 2)``."""
+    axis = np.linspace(-WORKSPACE_HALF_WIDTH, WORKSPACE_HALF_WIDTH, points_per_side)
+    xx, yy = np.meshgrid(axis, axis, indexing="ij")
+    return WORKSPACE_CENTER + np.stack([xx.ravel(), yy.ravel()], axis=1)
+
+
+def paper_placements(mode: str) -> np.ndarray:
+    """Cube positions of the paper's spatial-generalisation protocol.
+
+    ``demo5``: centre and corners; ``demo13``: centre, corners, edge midpoints and the
+    midpoints between centre and corners; ``eval25``: a 5 x 5 evaluation grid.
+    """
+    h = WORKSPACE_HALF_WIDTH
+    corners = [(-h, -h), (-h, h), (h, -h), (h, h)]
+    if mode == "demo5":
+        offsets = [(0.0, 0.0), *corners]
+    elif mode == "demo13":
+        edges = [(-h, 0.0), (h, 0.0), (0.0, -h), (0.0, h)]
+        inner = [(x / 2, y / 2) for x, y in corners]
+        offsets = [(0.0, 0.0), *corners, *edges, *inner]
+    elif mode == "eval25":
+        return placement_grid(5)
+    else:
+        raise ValueError(f"Unknown placement mode {mode!r}; known: demo5, demo13, eval25")
+    return WORKSPACE_CENTER + np.asarray(offsets)
