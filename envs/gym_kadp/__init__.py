@@ -9,6 +9,12 @@ from gymnasium.envs.registration import register, registry
 
 TASKS: dict[str, tuple[str, int]] = {
     "PickCube-v0": ("gym_kadp.tasks.pick_cube:PickCubeEnv", 100),
+    "OpenDoor-v0": ("gym_kadp.tasks.open_door:OpenDoorEnv", 150),
+    "PutCubeInCabinet-v0": ("gym_kadp.tasks.cabinet:PutCubeInCabinetEnv", 200),
+    "PushButtonElbow-v0": ("gym_kadp.tasks.button_elbow:PushButtonElbowEnv", 120),
+    "KitchenMicrowave-v0": ("gym_kadp.tasks.kitchen:KitchenMicrowaveEnv", 200),
+    "KitchenHingeCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenHingeCabinetEnv", 200),
+    "KitchenSlideCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenSlideCabinetEnv", 200),
 }
 """Task name -> (entry point, step limit at 10 Hz)."""
 
