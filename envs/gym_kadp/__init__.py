@@ -5,6 +5,11 @@ Importing the package registers ``gym_kadp/<Task>-v0`` with gymnasium.
 
 from __future__ import annotations
 
+import os
+
+# Headless rendering needs EGL; it must be chosen before MuJoCo is imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from gymnasium.envs.registration import register, registry
 
 TASKS: dict[str, tuple[str, int]] = {

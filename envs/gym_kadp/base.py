@@ -112,6 +112,7 @@ class PandaTaskEnv(gym.Env):
         self.observation_space = spaces.Dict(observation)
         self._steps = 0
         self._contact_steps = {"arm": 0, "robot_scene": 0}
+        self.episode_seed: int | None = None
 
     # ------------------------------------------------------------------ task hooks
     def _build_task(self, spec: mujoco.MjSpec) -> None:
@@ -160,6 +161,7 @@ class PandaTaskEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        self.episode_seed = seed
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.arm_qpos] = self.home
         self.data.qpos[self.finger_qpos] = GRIPPER_OPEN
@@ -187,6 +189,7 @@ class PandaTaskEnv(gym.Env):
         return self._render_camera(self.pixel_cameras[0])
 
     def close(self) -> None:
+        """Frees the GL context; call it (LeRobot's CLIs do) or teardown prints EGL errors."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -1,11 +1,17 @@
 """lerobot-kadp: the Kinematics-Aware Diffusion Policy (KADP) as a LeRobot plugin.
 
-Importing this package registers the ``kadp`` policy type with LeRobot's config
-registry, which is all LeRobot's plugin discovery needs.
+Importing this package registers the ``kadp`` policy type and the ``kadp`` env type with
+LeRobot's config registries, which is all LeRobot's plugin discovery needs.
 """
 
-from lerobot_kadp.configuration_kadp import KADPConfig
+import os
+
+# Headless rendering (eval videos) needs EGL; it must be chosen before MuJoCo is imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from lerobot_kadp.configuration_kadp import KADPConfig  # noqa: E402
+from lerobot_kadp.env_config import KADPEnvConfig  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["KADPConfig", "__version__"]
+__all__ = ["KADPConfig", "KADPEnvConfig", "__version__"]

@@ -1,8 +1,11 @@
 """PickCube-v0: lift a cube placed anywhere in a 20 cm x 20 cm square.
 
 Randomisation: the cube's centre is uniform in x in [0.4, 0.6], y in [-0.1, 0.1] (metres,
-robot base frame), yaw 0. Success: the cube's bottom is at least 5 cm above the table
-while both fingers touch it (lifted and held, not pushed or tossed).
+robot base frame), yaw 0. With ``placement`` set to ``demo5``, ``demo13`` or ``eval25``
+(the paper's spatial-generalisation protocol), the episode with seed i puts the cube at
+position i (modulo the set) of :func:`paper_placements` instead. Success: the cube's
+bottom is at least 5 cm above the table while both fingers touch it (lifted and held,
+not pushed or tossed).
 """
 
 from __future__ import annotations
@@ -24,11 +27,9 @@ class PickCubeEnv(PandaTaskEnv):
     max_episode_steps = 100
     manipulated_bodies = ("cube",)
 
-    def __init__(self, cube_xy: tuple[float, float] | None = None, **kwargs) -> None:
-        """``cube_xy`` pins the cube's position (the paper's placement protocol)."""
-        self.cube_xy = None if cube_xy is None else np.asarray(cube_xy, dtype=np.float64)
-        if self.cube_xy is not None and self.cube_xy.shape != (2,):
-            raise ValueError(f"cube_xy must be (x, y), got {cube_xy!r}")
+    def __init__(self, placement: str | None = None, **kwargs) -> None:
+        self.placements = None if placement is None else paper_placements(placement)
+        self.placement = placement
         super().__init__(**kwargs)
         self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube_free").id]
 
@@ -42,7 +43,9 @@ class PickCubeEnv(PandaTaskEnv):
 
     def _randomize(self, rng: np.random.Generator) -> None:
         offset = rng.uniform(-WORKSPACE_HALF_WIDTH, WORKSPACE_HALF_WIDTH, size=2)
-        xy = self.cube_xy if self.cube_xy is not None else WORKSPACE_CENTER + offset
+        xy = WORKSPACE_CENTER + offset
+        if self.placements is not None:
+            xy = self.placements[(self.episode_seed or 0) % len(self.placements)]
         self.data.qpos[self._cube_qpos : self._cube_qpos + 7] = [xy[0], xy[1], CUBE_HALF_SIZE, 1, 0, 0, 0]
 
     @property

@@ -1,0 +1,100 @@
+"""LeRobot env type ``kadp``: the gym_kadp Panda suite in lerobot-train and lerobot-eval.
+
+``--env.type=kadp --env.task=PutCubeInCabinet-v0`` makes LeRobot build
+``gym_kadp/PutCubeInCabinet-v0`` with the keyword arguments below; ``features`` and
+``features_map`` name the same keys that ``kadp-collect`` writes into datasets, so a
+policy trained on recorded demonstrations reads the simulator's observations unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+
+ENV_TYPE = "kadp"
+POINTCLOUD_KEY = "observation.pointcloud"
+NUM_JOINTS = 7
+
+
+def known_tasks() -> list[str]:
+    from gym_kadp import TASKS
+
+    return sorted(TASKS)
+
+
+@EnvConfig.register_subclass(ENV_TYPE)
+@dataclass
+class KADPEnvConfig(EnvConfig):
+    """Settings of a gym_kadp task as LeRobot sees it.
+
+    Args:
+        task: one of :func:`known_tasks`, e.g. ``"PickCube-v0"``.
+        obs_type: ``"pointcloud"`` or ``"pointcloud_pixels"`` (adds camera frames).
+        num_points: points per point cloud.
+        pointcloud_cameras / pointcloud_resolution: the depth cameras rays are cast from.
+        include_robot: keep the robot's own surface in the point cloud.
+        pixel_cameras: cameras rendered for ``pixels`` and for lerobot-eval's videos.
+        image_width / image_height: rendered frame size.
+        episode_length: override of the task's step limit (None keeps it).
+        placement: PickCube only: ``demo5``, ``demo13`` or ``eval25`` pins the cube to the
+            paper's placement protocol (episode seed i uses position i modulo the set).
+    """
+
+    task: str | None = "PickCube-v0"
+    fps: int = 10
+    obs_type: str = "pointcloud"
+    num_points: int = 1024
+    pointcloud_cameras: tuple[str, ...] = ("front", "left", "right", "top", "back")
+    pointcloud_resolution: tuple[int, int] = (96, 96)
+    include_robot: bool = False
+    pixel_cameras: tuple[str, ...] = ("front",)
+    image_width: int = 128
+    image_height: int = 128
+    render_mode: str = "rgb_array"
+    episode_length: int | None = None
+    placement: str | None = None
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        tasks = known_tasks()
+        if self.task not in tasks:
+            raise ValueError(f"Unknown kadp task {self.task!r}; known tasks: {tasks}")
+        if self.obs_type not in ("pointcloud", "pointcloud_pixels"):
+            raise ValueError(f"obs_type must be 'pointcloud' or 'pointcloud_pixels', got {self.obs_type!r}")
+        if self.placement is not None and self.task != "PickCube-v0":
+            raise ValueError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(NUM_JOINTS + 1,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(NUM_JOINTS + 1,)),
+            "pointcloud": PolicyFeature(type=FeatureType.ENV, shape=(self.num_points, 3)),
+        }
+        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, "pointcloud": POINTCLOUD_KEY}
+        if self.obs_type == "pointcloud_pixels":
+            for camera in self.pixel_cameras:
+                key = f"pixels/{camera}"
+                self.features[key] = PolicyFeature(
+                    type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
+                )
+                self.features_map[key] = f"{OBS_IMAGES}.{camera}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        kwargs = {
+            "obs_type": self.obs_type,
+            "num_points": self.num_points,
+            "pointcloud_cameras": tuple(self.pointcloud_cameras),
+            "pointcloud_resolution": tuple(self.pointcloud_resolution),
+            "include_robot": self.include_robot,
+            "pixel_cameras": tuple(self.pixel_cameras),
+            "image_size": (self.image_width, self.image_height),
+            "render_mode": self.render_mode,
+        }
+        if self.placement is not None:
+            kwargs["placement"] = self.placement
+        if self.episode_length is not None:
+            kwargs["max_episode_steps"] = self.episode_length
+        return kwargs
