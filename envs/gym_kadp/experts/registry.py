@@ -1,0 +1,26 @@
+"""Which scripted expert solves which task; imported lazily so one broken task cannot
+stop the others from recording."""
+
+from __future__ import annotations
+
+import importlib
+
+from gym_kadp.experts.base import ScriptedExpert
+
+EXPERTS: dict[str, str] = {
+    "PickCube-v0": "gym_kadp.experts.pick_cube:PickCubeExpert",
+    "OpenDoor-v0": "gym_kadp.experts.open_door:OpenDoorExpert",
+    "PutCubeInCabinet-v0": "gym_kadp.experts.cabinet:PutCubeInCabinetExpert",
+    "PushButtonElbow-v0": "gym_kadp.experts.button_elbow:PushButtonElbowExpert",
+    "KitchenMicrowave-v0": "gym_kadp.experts.kitchen:KitchenMicrowaveExpert",
+    "KitchenHingeCabinet-v0": "gym_kadp.experts.kitchen:KitchenHingeCabinetExpert",
+    "KitchenSlideCabinet-v0": "gym_kadp.experts.kitchen:KitchenSlideCabinetExpert",
+}
+
+
+def make_expert(task: str) -> ScriptedExpert:
+    """A fresh expert for ``task``; ValueError lists the tasks that have one."""
+    if task not in EXPERTS:
+        raise ValueError(f"No scripted expert for task {task!r}; experts exist for {sorted(EXPERTS)}")
+    module_name, class_name = EXPERTS[task].split(":")
+    return getattr(importlib.import_module(module_name), class_name)()

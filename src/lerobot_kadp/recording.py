@@ -1,0 +1,176 @@
+"""Recording scripted-expert demonstrations into a LeRobotDataset (v3).
+
+Only successful episodes are written, each as soon as it ends, so that an interrupted
+recording leaves a dataset with every finished episode. A small sidecar file beside the
+dataset remembers the settings and the next seed, so that running the same command
+again continues the recording instead of overwriting or repeating it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_kadp.env_config import POINTCLOUD_KEY
+
+STATE_NAMES = [f"joint{i}" for i in range(1, 8)] + ["gripper_opening"]
+ACTION_NAMES = [f"joint{i}_target" for i in range(1, 8)] + ["gripper_close"]
+PROGRESS_FILE = "kadp_collect.json"
+FPS = 10
+
+
+@dataclass(frozen=True)
+class RecordingSettings:
+    """What must stay the same for a recording to be continued."""
+
+    task: str
+    num_points: int
+    video: bool
+    camera: str
+    placement: str | None
+    seed_start: int
+
+
+def dataset_features(num_points: int, video: bool, camera: str, image_size: tuple[int, int]) -> dict:
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (8,), "names": STATE_NAMES},
+        POINTCLOUD_KEY: {"dtype": "float32", "shape": (num_points, 3), "names": ["point", "xyz"]},
+        "action": {"dtype": "float32", "shape": (8,), "names": ACTION_NAMES},
+    }
+    if video:
+        width, height = image_size
+        features[f"observation.images.{camera}"] = {
+            "dtype": "video", "shape": (height, width, 3), "names": ["height", "width", "channels"],
+        }
+    return features
+
+
+def _read_progress(root: Path) -> dict | None:
+    path = root / PROGRESS_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _write_progress(root: Path, settings: RecordingSettings, next_seed: int, attempts: int, kept: int) -> None:
+    payload = {"settings": asdict(settings), "next_seed": next_seed, "attempts": attempts, "kept": kept}
+    partial = root / (PROGRESS_FILE + ".partial")
+    partial.write_text(json.dumps(payload, indent=2))
+    partial.replace(root / PROGRESS_FILE)
+
+
+class RecordingError(RuntimeError):
+    """A recording that cannot start as asked (nothing was written)."""
+
+
+def open_dataset(repo_id: str, root: Path, settings: RecordingSettings, image_size: tuple[int, int], resume: bool):
+    """Create the dataset, or reopen it to continue; never overwrite an existing one."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    progress = _read_progress(root)
+    if root.exists() and any(root.iterdir()):
+        if not resume:
+            raise RecordingError(
+                f"A dataset already exists at {root}; pass --resume to add episodes to it, "
+                "or choose another --root (nothing was changed)"
+            )
+        if progress is None:
+            raise RecordingError(f"{root} holds files but no {PROGRESS_FILE}: not a kadp-collect recording")
+        if progress["settings"] != asdict(settings):
+            raise RecordingError(
+                f"{root} was recorded with settings {progress['settings']}, not {asdict(settings)}; "
+                "use the same options to continue it"
+            )
+        dataset = LeRobotDataset.resume(repo_id, root=root)
+        return dataset, progress["next_seed"], progress["attempts"], progress["kept"]
+    features = dataset_features(settings.num_points, settings.video, settings.camera, image_size)
+    dataset = LeRobotDataset.create(
+        repo_id, fps=FPS, features=features, root=root, robot_type="panda", use_videos=settings.video
+    )
+    _write_progress(root, settings, settings.seed_start, 0, 0)
+    return dataset, settings.seed_start, 0, 0
+
+
+def record(
+    task: str,
+    episodes: int,
+    root: Path,
+    repo_id: str,
+    num_points: int = 1024,
+    video: bool = False,
+    camera: str = "front",
+    placement: str | None = None,
+    seed_start: int = 0,
+    resume: bool = False,
+    max_attempts: int | None = None,
+    env_kwargs: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """Record until ``episodes`` successful episodes exist; returns the summary figures."""
+    import gym_kadp  # noqa: F401  (registers the tasks)
+    from gym_kadp.experts.base import run_episode
+    from gym_kadp.experts.registry import make_expert
+
+    if task not in gym_kadp.TASKS:
+        raise RecordingError(f"Unknown task {task!r}; known tasks: {sorted(gym_kadp.TASKS)}")
+    if episodes < 1:
+        raise RecordingError(f"--episodes must be >= 1, got {episodes}")
+    expert = make_expert(task)
+    settings = RecordingSettings(task, num_points, video, camera, placement, seed_start)
+    kwargs = dict(env_kwargs or {})
+    kwargs.update(num_points=num_points, pixel_cameras=(camera,))
+    if video:
+        kwargs["obs_type"] = "pointcloud_pixels"
+    if placement is not None:
+        kwargs["placement"] = placement
+    env = gym.make(f"gym_kadp/{task}", **kwargs)
+    image_size = env.unwrapped.image_size
+    dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume)
+    limit = max_attempts if max_attempts is not None else 3 * episodes + 10
+    started = time.perf_counter()
+    session_attempts = session_kept = 0
+    bar = tqdm(total=episodes, initial=min(kept, episodes), desc=f"{task} demos", unit="ep", disable=not progress)
+    try:
+        while kept < episodes and session_attempts < limit:
+            record_ = run_episode(env, expert, seed=seed)
+            seed += 1
+            attempts += 1
+            session_attempts += 1
+            if record_.success:
+                _write_episode(dataset, record_, env.unwrapped.task_description, camera, video)
+                kept += 1
+                session_kept += 1
+                bar.update(1)
+            _write_progress(root, settings, seed, attempts, kept)
+            bar.set_postfix(success=f"{session_kept / session_attempts:.0%}", refresh=False)
+    finally:
+        bar.close()
+        dataset.finalize()
+        env.close()
+    return {
+        "episodes_kept": kept,
+        "attempts": attempts,
+        "expert_success_rate": kept / attempts if attempts else 0.0,
+        "seconds": round(time.perf_counter() - started, 1),
+        "root": str(root),
+        "repo_id": repo_id,
+        "complete": kept >= episodes,
+    }
+
+
+def _write_episode(dataset, episode, task_description: str, camera: str, video: bool) -> None:
+    for observation, action in zip(episode.observations, episode.actions):
+        frame = {
+            "observation.state": np.asarray(observation["agent_pos"], dtype=np.float32),
+            POINTCLOUD_KEY: np.asarray(observation["pointcloud"], dtype=np.float32),
+            "action": np.asarray(action, dtype=np.float32),
+            "task": task_description,
+        }
+        if video:
+            frame[f"observation.images.{camera}"] = observation["pixels"][camera]
+        dataset.add_frame(frame)
+    dataset.save_episode()
