@@ -22,12 +22,22 @@ def _add_kinematics_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--ik-mlp-steps", type=int, default=3000, help="training steps when no --ik-mlp is given")
 
 
+def _add_env_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("env", help="control steps/s per task vs. the bare physics rate")
+    parser.add_argument("--tasks", nargs="*", default=None, help="default: every registered task")
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--num-points", type=int, default=1024)
+    parser.add_argument("--cameras", nargs="+", default=["front", "left", "right", "top", "back"])
+    parser.add_argument("--resolution", type=int, nargs=2, default=[96, 96], metavar=("WIDTH", "HEIGHT"))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-bench", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--output", type=Path, default=None, help="also write the JSON figures to this file")
     subparsers = parser.add_subparsers(dest="benchmark", required=True)
     _add_kinematics_parser(subparsers)
+    _add_env_parser(subparsers)
     args = parser.parse_args(argv)
 
     if args.benchmark == "kinematics":
@@ -46,6 +56,22 @@ def main(argv: list[str] | None = None) -> int:
             ik_mlp_steps=args.ik_mlp_steps,
         )
         text = format_kinematics_table(figures)
+    elif args.benchmark == "env":
+        from gym_kadp import TASKS
+
+        from lerobot_kadp.benchmarks.env import format_env_table, run_env_benchmark
+
+        tasks = args.tasks or sorted(TASKS)
+        unknown = sorted(set(tasks) - set(TASKS))
+        if unknown:
+            parser.error(f"unknown tasks {unknown}; known: {sorted(TASKS)}")
+        env_kwargs = {
+            "num_points": args.num_points,
+            "pointcloud_cameras": tuple(args.cameras),
+            "pointcloud_resolution": tuple(args.resolution),
+        }
+        figures = run_env_benchmark(tasks, args.steps, env_kwargs)
+        text = format_env_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands
         parser.error(f"unknown benchmark {args.benchmark}")
 
