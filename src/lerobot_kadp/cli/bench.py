@@ -31,6 +31,25 @@ def _add_env_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--resolution", type=int, nargs=2, default=[96, 96], metavar=("WIDTH", "HEIGHT"))
 
 
+def _add_experts_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("experts", help="scripted-expert success rate per task")
+    parser.add_argument("--tasks", nargs="*", default=None, help="default: every registered task")
+    parser.add_argument("--seeds", type=int, default=100, help="seeds 0..N-1")
+    parser.add_argument("--resolution", type=int, nargs=2, default=[16, 16], metavar=("WIDTH", "HEIGHT"),
+                        help="point-cloud resolution (physics and success do not depend on it)")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> list[str]:
+    from gym_kadp import TASKS
+
+    tasks = tasks or sorted(TASKS)
+    unknown = sorted(set(tasks) - set(TASKS))
+    if unknown:
+        parser.error(f"unknown tasks {unknown}; known: {sorted(TASKS)}")
+    return tasks
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-bench", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
@@ -38,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     subparsers = parser.add_subparsers(dest="benchmark", required=True)
     _add_kinematics_parser(subparsers)
     _add_env_parser(subparsers)
+    _add_experts_parser(subparsers)
     args = parser.parse_args(argv)
 
     if args.benchmark == "kinematics":
@@ -57,14 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         text = format_kinematics_table(figures)
     elif args.benchmark == "env":
-        from gym_kadp import TASKS
-
         from lerobot_kadp.benchmarks.env import format_env_table, run_env_benchmark
 
-        tasks = args.tasks or sorted(TASKS)
-        unknown = sorted(set(tasks) - set(TASKS))
-        if unknown:
-            parser.error(f"unknown tasks {unknown}; known: {sorted(TASKS)}")
+        tasks = _checked_tasks(parser, args.tasks)
         env_kwargs = {
             "num_points": args.num_points,
             "pointcloud_cameras": tuple(args.cameras),
@@ -72,6 +87,13 @@ def main(argv: list[str] | None = None) -> int:
         }
         figures = run_env_benchmark(tasks, args.steps, env_kwargs)
         text = format_env_table(figures)
+    elif args.benchmark == "experts":
+        from lerobot_kadp.benchmarks.experts import format_expert_table, run_expert_benchmark
+
+        tasks = _checked_tasks(parser, args.tasks)
+        env_kwargs = {"pointcloud_resolution": tuple(args.resolution), "num_points": 256}
+        figures = run_expert_benchmark(tasks, range(args.seeds), env_kwargs, progress=not args.no_progress)
+        text = format_expert_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands
         parser.error(f"unknown benchmark {args.benchmark}")
 
