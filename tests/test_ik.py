@@ -139,3 +139,11 @@ def test_ablation_node_sets_solve_warm(nodes):
     assert result.q.shape == (20, 7)
     assert np.median(result.residual) < 1e-4
     assert inside_limits(robot, result.q)
+
+
+def test_chain_accepts_one_start_per_chunk(panda):
+    start = panda.random_configurations(2, margin=0.1, seed=19)
+    trajectory = np.clip(start[:, None, :] + np.linspace(0, 0.05, 4)[None, :, None], panda.lower, panda.upper)
+    result = panda.ik(nodes_of(panda, trajectory), q_init=start, chain=True)
+    assert result.q.shape == (2, 4, 7)
+    assert np.max(np.abs(result.q - trajectory)) < 1e-3

@@ -126,7 +126,9 @@ class NodeIK:
         self._random_starts = rng.uniform(self.lower, self.upper, size=(self.options.random_restarts, self.num_joints))
 
     # ------------------------------------------------------------------ validation
-    def _validate(self, nodes: np.ndarray, q_init: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    def _validate(
+        self, nodes: np.ndarray, q_init: np.ndarray | None, chain: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         expected = f"(..., {self.num_nodes}, 3)"
         nodes = np.asarray(nodes, dtype=np.float64)
         if nodes.ndim < 2 or nodes.shape[-2:] != (self.num_nodes, 3):
@@ -137,6 +139,9 @@ class NodeIK:
             return nodes, None
         q_init = np.asarray(q_init, dtype=np.float64)
         leading = nodes.shape[:-2]
+        if chain and len(leading) > 0 and q_init.shape[:-1] != leading:
+            # A chained solve starts each chunk from one configuration: (..., J) per chunk.
+            q_init = np.expand_dims(q_init, axis=-2)
         if q_init.shape[-1:] != (self.num_joints,):
             raise ValueError(
                 f"q_init must have shape (..., {self.num_joints}) matching targets {leading}, got {q_init.shape}"
@@ -158,11 +163,13 @@ class NodeIK:
         Args:
             nodes: node targets in the base frame, metres.
             q_init: warm start, shape ``(..., num_joints)`` or broadcastable to it; None
-                means a cold start from the closed-form seed (and restarts).
+                means a cold start from the closed-form seed (and restarts). With
+                ``chain``, one configuration per chunk, ``(..., num_joints)`` without the
+                time axis, is enough.
             chain: treat the last leading axis as time (an action chunk): frame t starts
                 from the answer of frame t-1, frame 0 from ``q_init``.
         """
-        nodes, q_init = self._validate(nodes, q_init)
+        nodes, q_init = self._validate(nodes, q_init, chain)
         leading = nodes.shape[:-2]
         if chain and len(leading) == 0:
             raise ValueError(f"chain=True needs targets of shape (..., T, {self.num_nodes}, 3)")
