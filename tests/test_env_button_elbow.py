@@ -109,10 +109,10 @@ def test_expert_presses_the_button_with_the_elbow(env, planner, seed):
 def test_elbow_touch_short_of_the_threshold_is_not_a_success(env, planner):
     expert = PushButtonElbowExpert(planner, press_depth=0.003)
     env.reset(seed=3)
-    expert.reset(env)
+    joints, gripper = expert.plan(env.unwrapped)
     travels, arm_touch = [], False
-    for _ in range(len(expert._actions)):
-        _, _, terminated, _, info = env.step(expert.act({}))
+    for action in np.column_stack([joints, gripper]):
+        _, _, terminated, _, info = env.step(action)
         assert not terminated and not info["is_success"]
         travels.append(env.unwrapped.button_travel)
         arm_touch |= any(body not in HAND_BODIES for body in env.unwrapped.button_contact_bodies)

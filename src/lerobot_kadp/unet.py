@@ -1,0 +1,112 @@
+"""A conditional 1D U-Net over action chunks, conditioned by cross-attention.
+
+KADP conditions on the observation through cross-attention rather than FiLM (Section
+IV-C): every residual block lets its temporal features attend to the observation tokens
+(one per encoded point cloud and per encoded robot state and observation step), while
+the diffusion step enters as a sinusoidal embedding added to the features.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+class SinusoidalEmbedding(nn.Module):
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, timesteps: torch.Tensor) -> torch.Tensor:
+        half = self.dim // 2
+        frequencies = torch.exp(-math.log(10000) * torch.arange(half, device=timesteps.device) / max(half - 1, 1))
+        angles = timesteps.float()[:, None] * frequencies[None]
+        return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+def _conv_block(channels_in: int, channels_out: int, kernel: int, groups: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv1d(channels_in, channels_out, kernel, padding=kernel // 2),
+        nn.GroupNorm(groups, channels_out),
+        nn.Mish(),
+    )
+
+
+class CrossAttentionResidualBlock(nn.Module):
+    """Two convolutions, the step embedding added in between, then cross-attention."""
+
+    def __init__(self, channels_in: int, channels_out: int, cond_dim: int, step_dim: int,
+                 kernel: int = 5, groups: int = 8, heads: int = 4) -> None:
+        super().__init__()
+        self.first = _conv_block(channels_in, channels_out, kernel, groups)
+        self.second = _conv_block(channels_out, channels_out, kernel, groups)
+        self.step = nn.Sequential(nn.Mish(), nn.Linear(step_dim, channels_out))
+        self.norm = nn.LayerNorm(channels_out)
+        self.attention = nn.MultiheadAttention(
+            channels_out, heads, kdim=cond_dim, vdim=cond_dim, batch_first=True
+        )
+        self.skip = nn.Conv1d(channels_in, channels_out, 1) if channels_in != channels_out else nn.Identity()
+
+    def forward(self, x: torch.Tensor, step: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        h = self.first(x) + self.step(step)[..., None]
+        h = self.second(h)
+        query = self.norm(h.transpose(1, 2))
+        attended, _ = self.attention(query, tokens, tokens, need_weights=False)
+        h = h + attended.transpose(1, 2)
+        return h + self.skip(x)
+
+
+class CrossAttentionUNet1D(nn.Module):
+    """(B, T, action_dim) noisy chunk + step (B,) + tokens (B, L, cond_dim) -> (B, T, action_dim).
+
+    ``T`` must be divisible by 2 ** (len(down_dims) - 1).
+    """
+
+    def __init__(self, action_dim: int, cond_dim: int, down_dims: tuple[int, ...] = (64, 128, 256),
+                 step_dim: int = 64, kernel: int = 5, groups: int = 8, heads: int = 4) -> None:
+        super().__init__()
+        self.step_embedding = nn.Sequential(
+            SinusoidalEmbedding(step_dim), nn.Linear(step_dim, 4 * step_dim), nn.Mish(), nn.Linear(4 * step_dim, step_dim)
+        )
+        block = lambda c_in, c_out: CrossAttentionResidualBlock(  # noqa: E731
+            c_in, c_out, cond_dim, step_dim, kernel, groups, heads
+        )
+        widths = [action_dim, *down_dims]
+        self.down = nn.ModuleList()
+        for index, (c_in, c_out) in enumerate(zip(widths[:-1], widths[1:])):
+            last = index == len(down_dims) - 1
+            self.down.append(nn.ModuleList([
+                block(c_in, c_out), block(c_out, c_out),
+                nn.Identity() if last else nn.Conv1d(c_out, c_out, 3, stride=2, padding=1),
+            ]))
+        self.middle = nn.ModuleList([block(down_dims[-1], down_dims[-1]), block(down_dims[-1], down_dims[-1])])
+        self.up = nn.ModuleList()
+        reversed_dims = list(reversed(down_dims))
+        for index, (c_in, c_out) in enumerate(zip(reversed_dims[:-1], reversed_dims[1:])):
+            self.up.append(nn.ModuleList([
+                block(2 * c_in, c_out), block(c_out, c_out),
+                nn.ConvTranspose1d(c_out, c_out, 4, stride=2, padding=1),
+            ]))
+        self.head = nn.Sequential(_conv_block(down_dims[0], down_dims[0], kernel, groups),
+                                  nn.Conv1d(down_dims[0], action_dim, 1))
+        self.downsampling = 2 ** (len(down_dims) - 1)
+
+    def forward(self, sample: torch.Tensor, timesteps: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        if sample.shape[1] % self.downsampling:
+            raise ValueError(f"horizon {sample.shape[1]} must be divisible by {self.downsampling}")
+        step = self.step_embedding(timesteps)
+        x = sample.transpose(1, 2)
+        skips = []
+        for first, second, downsample in self.down:
+            x = second(first(x, step, tokens), step, tokens)
+            skips.append(x)
+            x = downsample(x)
+        for block in self.middle:
+            x = block(x, step, tokens)
+        for first, second, upsample in self.up:
+            x = torch.cat([x, skips.pop()], dim=1)
+            x = second(first(x, step, tokens), step, tokens)
+            x = upsample(x)
+        return self.head(x).transpose(1, 2)

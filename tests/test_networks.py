@@ -1,0 +1,54 @@
+"""The point encoder and the cross-attention U-Net: shapes, invariances, learning signal."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lerobot_kadp.point_encoder import PointCloudEncoder
+from lerobot_kadp.unet import CrossAttentionUNet1D
+
+
+def test_point_encoder_is_order_invariant_and_batched():
+    torch.manual_seed(0)
+    encoder = PointCloudEncoder(out_dim=32)
+    points = torch.randn(2, 3, 100, 3)
+    features = encoder(points)
+    assert features.shape == (2, 3, 32)
+    shuffled = points[:, :, torch.randperm(100)]
+    torch.testing.assert_close(encoder(shuffled), features)
+    with pytest.raises(ValueError, match=r"\(\.\.\., P, 3\)"):
+        encoder(torch.randn(2, 100, 4))
+
+
+def test_unet_shapes_and_conditioning_matters():
+    torch.manual_seed(0)
+    net = CrossAttentionUNet1D(action_dim=25, cond_dim=32, down_dims=(32, 64, 128))
+    sample = torch.randn(4, 8, 25)
+    steps = torch.tensor([0, 10, 50, 99])
+    tokens = torch.randn(4, 4, 32)
+    out = net(sample, steps, tokens)
+    assert out.shape == (4, 8, 25)
+    assert not torch.allclose(net(sample, steps, torch.randn(4, 4, 32)), out)
+    assert not torch.allclose(net(sample, steps.flip(0), tokens), out)
+    with pytest.raises(ValueError, match="divisible"):
+        net(torch.randn(1, 6, 25), steps[:1], tokens[:1])
+
+
+def test_unet_fits_a_conditional_target():
+    """A few optimisation steps must reduce the loss: gradients reach every part."""
+    torch.manual_seed(0)
+    net = CrossAttentionUNet1D(action_dim=6, cond_dim=8, down_dims=(16, 32))
+    tokens = torch.randn(16, 2, 8)
+    target = tokens.mean(dim=1, keepdim=True).repeat(1, 4, 1)[..., :6]
+    noisy = torch.randn(16, 4, 6)
+    steps = torch.randint(0, 100, (16,))
+    optimizer = torch.optim.Adam(net.parameters(), lr=3e-3)
+    first = None
+    for _ in range(60):
+        loss = torch.nn.functional.mse_loss(net(noisy, steps, tokens), target)
+        first = loss.item() if first is None else first
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert loss.item() < 0.3 * first
