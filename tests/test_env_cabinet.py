@@ -1,0 +1,172 @@
+"""PutCubeInCabinet-v0: seeding, observations, the expert, and what counts as success."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import gym_kadp  # noqa: F401  (registers the gym_kadp/* ids)
+from gym_kadp.experts.base import run_episode
+from gym_kadp.experts.cabinet import INSERT_POSTURE, PutCubeInCabinetExpert
+from gym_kadp.experts.pick_cube import SITE_ABOVE_GRASP
+from gym_kadp.experts.planner import ArmPlanner, forward_rotation, top_down_rotation
+from gym_kadp.tasks.cabinet import CUBE_X_RANGE, CUBE_Y_RANGE, CUBE_YAW_RANGE
+from gym_kadp.tasks.pick_cube import CUBE_HALF_SIZE
+
+NUM_POINTS = 128
+
+
+def make_env():
+    return gym.make(
+        "gym_kadp/PutCubeInCabinet-v0", num_points=NUM_POINTS,
+        pointcloud_resolution=(16, 16), pointcloud_cameras=("front",),
+    )
+
+
+@pytest.fixture(scope="module")
+def env():
+    environment = make_env()
+    yield environment
+    environment.close()
+
+
+@pytest.fixture(scope="module")
+def planner() -> ArmPlanner:
+    return ArmPlanner()
+
+
+def on_floor(env, x: float, y: float = 0.0) -> list[float]:
+    return [x, y, env.unwrapped.cabinet.floor_z + CUBE_HALF_SIZE]
+
+
+def test_reset_is_deterministic_and_within_the_documented_ranges(env):
+    task = env.unwrapped
+    first, _ = env.reset(seed=11)
+    pose = np.append(task.cube_position, task.cube_yaw)
+    second, _ = env.reset(seed=11)
+    np.testing.assert_array_equal(np.append(task.cube_position, task.cube_yaw), pose)
+    np.testing.assert_array_equal(first["pointcloud"], second["pointcloud"])
+    np.testing.assert_array_equal(first["agent_pos"], second["agent_pos"])
+
+    poses = []
+    for seed in range(8):
+        env.reset(seed=seed)
+        x, y, z = task.cube_position
+        poses.append((x, y, task.cube_yaw))
+        assert CUBE_X_RANGE[0] <= x <= CUBE_X_RANGE[1]
+        assert CUBE_Y_RANGE[0] <= y <= CUBE_Y_RANGE[1]
+        assert CUBE_YAW_RANGE[0] <= task.cube_yaw <= CUBE_YAW_RANGE[1]
+        assert z == pytest.approx(CUBE_HALF_SIZE)
+    assert len({np.round(p, 6).tobytes() for p in map(np.asarray, poses)}) == len(poses)
+
+
+def test_observation_matches_its_space_and_sees_the_cabinet(env):
+    observation, info = env.reset(seed=3)
+    assert set(observation) == {"agent_pos", "pointcloud"}
+    assert observation["agent_pos"].shape == (8,) and observation["agent_pos"].dtype == np.float32
+    cloud = observation["pointcloud"]
+    assert cloud.shape == (NUM_POINTS, 3) and cloud.dtype == np.float32
+    assert np.all(np.isfinite(observation["agent_pos"])) and np.all(np.isfinite(cloud))
+    assert env.observation_space.contains(observation)
+    assert cloud[:, 2].min() >= -1e-4, "no point may lie below the table top (z = 0)"
+    # The cabinet is a task fixture (TASK_GROUP), so its front edge shows in the cloud.
+    assert np.any(cloud[:, 0] > env.unwrapped.cabinet.front_x - 0.01)
+    assert info["arm_scene_contacts"] == 0 and not info["is_success"]
+
+
+def test_cabinet_is_a_fixture_not_a_manipulated_body(env):
+    task = env.unwrapped
+    assert task.manipulated_bodies == ("cube",)
+    cabinet_body = task.model.body("cabinet").id
+    assert task.model.body_dofnum[cabinet_body] == 0 and task.model.body_parentid[cabinet_body] == 0
+
+
+def test_only_a_level_gripper_fits_at_the_back(env, planner):
+    """The design claim: a wrist pointing down hits the top where a level one fits."""
+    task = env.unwrapped
+    env.reset(seed=0)
+    cube = np.array(on_floor(env, 0.7))
+    task.data.qpos[task.finger_qpos] = 0.04
+    poses = {
+        "down": (cube + [0.0, 0.0, SITE_ABOVE_GRASP], top_down_rotation(0.0), task.home),
+        "level": (cube + [-SITE_ABOVE_GRASP, 0.0, 0.022], forward_rotation(0.0), INSERT_POSTURE),
+    }
+    contacts = {}
+    for name, (site, rotation, posture) in poses.items():
+        q = planner.solve_pose(site, rotation, posture, posture=posture)
+        np.testing.assert_allclose(planner.gripper_position(q), site, atol=2e-3)
+        task.data.qpos[task.arm_qpos] = q
+        task.set_cube_pose([0.45, -0.3, CUBE_HALF_SIZE])  # out of the way; updates contacts
+        contacts[name] = task.contact_counts()["robot_scene"]
+    assert contacts["down"] > 0
+    assert contacts["level"] == 0
+
+
+@pytest.mark.parametrize("seed", [0, 37])
+def test_expert_puts_the_cube_in_the_back_without_touching_the_cabinet(seed):
+    environment = make_env()
+    try:
+        record = run_episode(environment, PutCubeInCabinetExpert(), seed)
+        task = environment.unwrapped
+        assert record.success
+        assert task.cube_position[0] >= task.cabinet.back_half_x
+        assert record.infos[-1]["arm_scene_contact_steps"] == 0
+        assert len(record.actions) < task.max_episode_steps
+    finally:
+        environment.close()
+
+
+def test_success_needs_the_cube_resting_in_the_back_half(env):
+    task = env.unwrapped
+    cabinet = task.cabinet
+    env.reset(seed=0)
+    task.set_cube_pose(on_floor(env, (cabinet.back_half_x + cabinet.back_x) / 2))
+    assert task._is_success(), "positive control: a cube resting at the back is a success"
+
+    near_misses = {
+        "dropped in front of the cabinet": [cabinet.front_x - 0.05, 0.0, CUBE_HALF_SIZE],
+        "in the front half": on_floor(env, cabinet.front_x + 0.04),
+        "just short of the back half": on_floor(env, cabinet.back_half_x - 0.005),
+        "beside the cabinet": [0.7, cabinet.side_y[1] + 0.1, CUBE_HALF_SIZE],
+        "on top of the cabinet": [0.7, 0.0, cabinet.top_z + cabinet.wall + CUBE_HALF_SIZE],
+        "hovering above the floor": [0.7, 0.0, cabinet.floor_z + CUBE_HALF_SIZE + 0.03],
+    }
+    for name, position in near_misses.items():
+        task.set_cube_pose(position)
+        assert not task._is_success(), name
+
+
+def test_a_cube_still_moving_is_not_resting(env):
+    task = env.unwrapped
+    env.reset(seed=0)
+    task.set_cube_pose(on_floor(env, 0.7))
+    task.data.qvel[task._cube_qvel] = 0.3
+    assert not task._is_success()
+
+
+def test_a_cube_held_by_the_fingers_is_not_released(env, planner):
+    task = env.unwrapped
+    env.reset(seed=0)
+    cube = np.array(on_floor(env, 0.7))
+    site = cube - [SITE_ABOVE_GRASP, 0.0, 0.0]
+    q = planner.solve_pose(site, forward_rotation(0.0), INSERT_POSTURE, posture=INSERT_POSTURE)
+    task.data.qpos[task.arm_qpos] = q
+    task.data.qpos[task.finger_qpos] = CUBE_HALF_SIZE - 0.001  # pressed onto the cube's faces
+    task.set_cube_pose(cube)
+    assert task.cube_in_back_half()
+    assert task.cube_touches_fingers()
+    assert not task._is_success()
+
+    task.data.qpos[task.finger_qpos] = 0.04  # the same pose with the gripper open
+    task.set_cube_pose(cube)
+    assert not task.cube_touches_fingers()
+    assert task._is_success()
+
+
+def test_nan_action_raises(env):
+    env.reset(seed=0)
+    action = np.append(env.unwrapped.home, 0.0).astype(np.float32)
+    action[2] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        env.step(action)
