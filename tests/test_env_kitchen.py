@@ -1,0 +1,132 @@
+"""The FrankaKitchen tasks behind gym_kadp's interface: observations, actions, success."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import gym_kadp  # noqa: F401  (registers the tasks)
+from gym_kadp.experts.base import run_episode
+from gym_kadp.experts.kitchen import KitchenSlideCabinetExpert
+from gym_kadp.tasks.kitchen import KitchenMicrowaveEnv, KitchenSlideCabinetEnv
+
+SMALL = {"num_points": 128, "pointcloud_resolution": (24, 24)}
+
+
+@pytest.fixture(scope="module")
+def microwave() -> KitchenMicrowaveEnv:
+    env = KitchenMicrowaveEnv(**SMALL)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def slide() -> KitchenSlideCabinetEnv:
+    env = KitchenSlideCabinetEnv(**SMALL)
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("task", ["KitchenMicrowave-v0", "KitchenHingeCabinet-v0", "KitchenSlideCabinet-v0"])
+def test_registered_tasks_build_and_reset(task):
+    env = gym.make(f"gym_kadp/{task}", **SMALL)
+    observation, info = env.reset(seed=0)
+    assert env.spec.max_episode_steps == 200
+    assert env.action_space.shape == (8,) and env.action_space.dtype == np.float32
+    assert info["is_success"] is False
+    assert env.observation_space.contains(observation)
+    env.close()
+
+
+def test_observation_keys_shapes_dtypes(microwave):
+    observation, _ = microwave.reset(seed=3)
+    assert set(observation) == {"agent_pos", "pointcloud"}
+    assert observation["agent_pos"].shape == (8,) and observation["agent_pos"].dtype == np.float32
+    assert observation["pointcloud"].shape == (128, 3) and observation["pointcloud"].dtype == np.float32
+    assert np.all(np.isfinite(observation["agent_pos"])) and np.all(np.isfinite(observation["pointcloud"]))
+    # Gripper opening (metres) after the 7 joints: FrankaKitchen starts with it open.
+    assert 0.06 < observation["agent_pos"][7] <= 0.09
+
+
+def test_reset_is_deterministic_per_seed(microwave):
+    first, _ = microwave.reset(seed=7)
+    again, _ = microwave.reset(seed=7)
+    other, _ = microwave.reset(seed=8)
+    np.testing.assert_array_equal(first["agent_pos"], again["agent_pos"])
+    np.testing.assert_array_equal(first["pointcloud"], again["pointcloud"])
+    assert not np.allclose(first["agent_pos"][:7], other["agent_pos"][:7])
+
+
+def test_pointcloud_has_no_robot_or_floor_points(microwave):
+    microwave.reset(seed=0)
+    points, geoms = microwave.pointcloud_sensor.hits(microwave.data)
+    assert len(points) > 100
+    assert not microwave.robot_geom[geoms].any()
+    assert (geoms != microwave.model.geom("floor").id).all()
+
+
+def test_pointcloud_can_include_the_robot():
+    env = KitchenMicrowaveEnv(include_robot=True, **SMALL)
+    env.reset(seed=0)
+    points, geoms = env.pointcloud_sensor.hits(env.data)
+    assert env.robot_geom[geoms].any()
+    assert (geoms != env.model.geom("floor").id).all()
+    env.close()
+
+
+def test_pointcloud_is_in_the_robot_base_frame(microwave):
+    """FrankaKitchen's base is at z = 1.8 m: points must be near the handle's base-frame position."""
+    observation, _ = microwave.reset(seed=0)
+    handle, _ = microwave.site_pose("microhandle_site")
+    points, _ = microwave.pointcloud_sensor.hits(microwave.data)
+    cloud = microwave.pointcloud_sensor.to_base(points)
+    assert abs(handle[2]) < 0.05  # the handle is level with the base, 1.8 m above the floor
+    assert np.min(np.linalg.norm(cloud - handle, axis=1)) < 0.06  # bar radius 2 cm + ray spacing
+    assert observation["pointcloud"][:, 2].max() < 1.5  # world heights would reach above 2 m
+
+
+def test_joint_targets_are_reached(microwave):
+    """Absolute targets -> FrankaKitchen velocity actions (plus gravity offset) settle on the target."""
+    microwave.reset(seed=0)
+    target = microwave.joint_positions + np.array([0.1, 0.1, -0.1, 0.1, 0.1, 0.1, 0.1])
+    for _ in range(15):
+        _, _, _, _, info = microwave.step(np.append(target, 0.0).astype(np.float32))
+    np.testing.assert_allclose(microwave.joint_positions, target, atol=5e-3)
+    assert info["is_success"] is False
+
+
+def test_gripper_command_closes_the_fingers(microwave):
+    microwave.reset(seed=0)
+    hold = microwave.joint_positions
+    for _ in range(5):
+        microwave.step(np.append(hold, 1.0))
+    assert microwave.gripper_opening < 0.005
+
+
+@pytest.mark.parametrize("bad", [np.full(8, np.nan), np.zeros(7), np.zeros((2, 8))])
+def test_invalid_actions_raise(microwave, bad):
+    microwave.reset(seed=0)
+    if bad.shape == (8,):
+        bad = np.append(microwave.joint_positions, np.nan)
+    with pytest.raises(ValueError):
+        microwave.step(bad)
+
+
+def test_success_is_frankakitchens_completion_signal(slide):
+    slide.reset(seed=0)
+    hold = np.append(slide.joint_positions, 0.0)
+    _, reward, terminated, _, info = slide.step(hold)
+    assert not info["is_success"] and not terminated and reward == 0.0
+    joint = slide.model.joint("slide_cabinet").id
+    slide.data.qpos[slide.model.jnt_qposadr[joint]] = 0.3  # FrankaKitchen's goal is 0.37 +- 0.3
+    _, reward, terminated, _, info = slide.step(hold)
+    assert info["is_success"] and terminated and reward == 1.0
+
+
+def test_slide_cabinet_expert_succeeds(slide):
+    expert = KitchenSlideCabinetExpert()
+    for seed in (0, 1):
+        record = run_episode(slide, expert, seed)
+        assert record.success, f"seed {seed}: slide cabinet at {record.infos[-1]['task_state']}"
+        assert len(record.actions) < 200
