@@ -13,12 +13,13 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium import spaces
-
 from gym_kadp.control import JointTargetController
+from gym_kadp.interface import OBS_TYPES, ContactMonitor, action_space, observation_space
 from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import (
     DEFAULT_CAMERAS,
+    DEFAULT_POINTCLOUD_CAMERAS,
+    DEFAULT_POINTCLOUD_RESOLUTION,
     ROBOT_VISUAL_GROUP,
     TASK_GROUP,
     CameraSpec,
@@ -26,7 +27,6 @@ from gym_kadp.scene import (
 )
 
 CONTROL_PERIOD = 0.1
-OBS_TYPES = ("pointcloud", "pointcloud_pixels")
 GRIPPER_OPEN = 0.04
 GRIPPER_CLOSED = 0.0
 HAND_BODIES = ("panda0_link7", "panda0_leftfinger", "panda0_rightfinger")
@@ -56,8 +56,8 @@ class PandaTaskEnv(gym.Env):
         self,
         obs_type: str = "pointcloud",
         num_points: int = 1024,
-        pointcloud_cameras: tuple[str, ...] = ("front", "left", "right"),
-        pointcloud_resolution: tuple[int, int] = (64, 64),
+        pointcloud_cameras: tuple[str, ...] = DEFAULT_POINTCLOUD_CAMERAS,
+        pointcloud_resolution: tuple[int, int] = DEFAULT_POINTCLOUD_RESOLUTION,
         include_robot: bool = False,
         pixel_cameras: tuple[str, ...] = ("front",),
         image_size: tuple[int, int] = (128, 128),
@@ -94,24 +94,11 @@ class PandaTaskEnv(gym.Env):
             self.joint_lower, self.joint_upper, np.asarray(description.velocity_limits),
             CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED,
         )
-        num_joints = len(description.joint_names)
-        self.action_space = spaces.Box(
-            low=np.append(self.joint_lower, 0.0).astype(np.float32),
-            high=np.append(self.joint_upper, 1.0).astype(np.float32),
-            dtype=np.float32,
+        self.action_space = action_space(self.joint_lower, self.joint_upper)
+        self.observation_space = observation_space(
+            len(description.joint_names), num_points, obs_type, self.pixel_cameras, image_size
         )
-        observation = {
-            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(num_joints + 1,), dtype=np.float32),
-            "pointcloud": spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32),
-        }
-        if obs_type == "pointcloud_pixels":
-            w, h = image_size
-            observation["pixels"] = spaces.Dict(
-                {name: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for name in self.pixel_cameras}
-            )
-        self.observation_space = spaces.Dict(observation)
         self._steps = 0
-        self._contact_steps = {"arm": 0, "robot_scene": 0}
         self.episode_seed: int | None = None
 
     # ------------------------------------------------------------------ task hooks
@@ -142,21 +129,8 @@ class PandaTaskEnv(gym.Env):
         actuated = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
         self.arm_actuators = np.array([actuated[j] for j in joint_ids])
         self.finger_actuators = np.array([actuated[j] for j in finger_ids])
-        base = model.body(description.base_body).id
-        robot_bodies = {b for b in range(model.nbody) if self._descends_from(b, base)}
-        hand_bodies = {model.body(name).id for name in HAND_BODIES}
-        self.robot_geom = np.isin(model.geom_bodyid, list(robot_bodies))
-        self.arm_geom = np.isin(model.geom_bodyid, list(robot_bodies - hand_bodies))
-        manipulated = [model.body(name).id for name in self.manipulated_bodies]
-        self.manipulated_geom = np.isin(model.geom_bodyid, manipulated)
+        self.contacts = ContactMonitor(model, description.base_body, HAND_BODIES, self.manipulated_bodies)
         self.home = np.asarray(description.home, dtype=np.float64)
-
-    def _descends_from(self, body: int, ancestor: int) -> bool:
-        while body > 0:
-            if body == ancestor:
-                return True
-            body = int(self.model.body_parentid[body])
-        return False
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -171,7 +145,7 @@ class PandaTaskEnv(gym.Env):
         self.data.ctrl[self.arm_actuators] = self.home
         self.data.ctrl[self.finger_actuators] = GRIPPER_OPEN
         self._steps = 0
-        self._contact_steps = {"arm": 0, "robot_scene": 0}
+        self.contacts.reset()
         return self._observation(), self._info(success=False)
 
     def step(self, action: np.ndarray):
@@ -221,32 +195,22 @@ class PandaTaskEnv(gym.Env):
         return self._renderer.render().copy()
 
     # ------------------------------------------------------------------ contacts
+    @property
+    def robot_geom(self) -> np.ndarray:
+        """Mask over geoms: True for the robot's."""
+        return self.contacts.robot_geom
+
+    @property
+    def arm_geom(self) -> np.ndarray:
+        """Mask over geoms: True for the robot's, except the hand's and fingers'."""
+        return self.contacts.arm_geom
+
     def contact_counts(self) -> dict[str, int]:
         """Contacts now between the arm (no hand) / the whole robot and the scene."""
-        arm = robot_scene = 0
-        for contact in self.data.contact[: self.data.ncon]:
-            g1, g2 = contact.geom1, contact.geom2
-            if self.robot_geom[g1] == self.robot_geom[g2]:
-                continue
-            other = g2 if self.robot_geom[g1] else g1
-            robot = g1 if self.robot_geom[g1] else g2
-            if self.manipulated_geom[other]:
-                continue
-            robot_scene += 1
-            arm += int(self.arm_geom[robot])
-        return {"arm": arm, "robot_scene": robot_scene}
+        return self.contacts.counts(self.data)
 
     def _info(self, success: bool) -> dict[str, Any]:
-        counts = self.contact_counts()
-        for key, value in counts.items():
-            self._contact_steps[key] += int(value > 0)
-        return {
-            "is_success": success,
-            "arm_scene_contacts": counts["arm"],
-            "robot_scene_contacts": counts["robot_scene"],
-            "arm_scene_contact_steps": self._contact_steps["arm"],
-            "robot_scene_contact_steps": self._contact_steps["robot_scene"],
-        }
+        return {"is_success": success, **self.contacts.info(self.data)}
 
     # ------------------------------------------------------------------ helpers for tasks
     def body_contact(self, body_a: str, body_b: str) -> bool:

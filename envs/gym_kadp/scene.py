@@ -46,6 +46,10 @@ DEFAULT_CAMERAS: tuple[CameraSpec, ...] = (
 )
 """Five views around the workspace, like the paper's five simulated cameras."""
 
+DEFAULT_POINTCLOUD_CAMERAS: tuple[str, ...] = tuple(camera.name for camera in DEFAULT_CAMERAS)
+DEFAULT_POINTCLOUD_RESOLUTION: tuple[int, int] = (96, 96)
+"""Depth cameras of the point cloud by default: all five, 96 x 96 rays each."""
+
 
 def look_at_quat(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     """MuJoCo camera orientation (wxyz) looking from ``position`` at ``target``, z up."""

@@ -34,7 +34,8 @@ class KADPEnvConfig(EnvConfig):
         task: one of :func:`known_tasks`, e.g. ``"PickCube-v0"``.
         obs_type: ``"pointcloud"`` or ``"pointcloud_pixels"`` (adds camera frames).
         num_points: points per point cloud.
-        pointcloud_cameras / pointcloud_resolution: the depth cameras rays are cast from.
+        pointcloud_cameras / pointcloud_resolution: the depth cameras rays are cast from;
+            None keeps the task's own default (the one ``kadp-collect`` records with).
         include_robot: keep the robot's own surface in the point cloud.
         pixel_cameras: cameras rendered for ``pixels`` and for lerobot-eval's videos.
         image_width / image_height: rendered frame size.
@@ -47,8 +48,8 @@ class KADPEnvConfig(EnvConfig):
     fps: int = 10
     obs_type: str = "pointcloud"
     num_points: int = 1024
-    pointcloud_cameras: tuple[str, ...] = ("front", "left", "right", "top", "back")
-    pointcloud_resolution: tuple[int, int] = (96, 96)
+    pointcloud_cameras: tuple[str, ...] | None = None
+    pointcloud_resolution: tuple[int, int] | None = None
     include_robot: bool = False
     pixel_cameras: tuple[str, ...] = ("front",)
     image_width: int = 128
@@ -86,13 +87,15 @@ class KADPEnvConfig(EnvConfig):
         kwargs = {
             "obs_type": self.obs_type,
             "num_points": self.num_points,
-            "pointcloud_cameras": tuple(self.pointcloud_cameras),
-            "pointcloud_resolution": tuple(self.pointcloud_resolution),
             "include_robot": self.include_robot,
             "pixel_cameras": tuple(self.pixel_cameras),
             "image_size": (self.image_width, self.image_height),
             "render_mode": self.render_mode,
         }
+        if self.pointcloud_cameras is not None:
+            kwargs["pointcloud_cameras"] = tuple(self.pointcloud_cameras)
+        if self.pointcloud_resolution is not None:
+            kwargs["pointcloud_resolution"] = tuple(self.pointcloud_resolution)
         if self.placement is not None:
             kwargs["placement"] = self.placement
         if self.episode_length is not None:

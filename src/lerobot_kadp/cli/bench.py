@@ -27,7 +27,8 @@ def _add_env_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tasks", nargs="*", default=None, help="default: every registered task")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--num-points", type=int, default=1024)
-    parser.add_argument("--cameras", nargs="+", default=["front", "left", "right", "top", "back"])
+    parser.add_argument("--cameras", nargs="+", default=["front", "left", "right"],
+                        help="cameras every task has (the kitchen has no 'back')")
     parser.add_argument("--resolution", type=int, nargs=2, default=[96, 96], metavar=("WIDTH", "HEIGHT"))
 
 

@@ -1,0 +1,100 @@
+"""What every gym_kadp environment shares, whatever simulator it wraps.
+
+The observation and action spaces, and the accounting of contacts between the robot and
+the scene, are one contract for our own Panda tasks and for the FrankaKitchen wrappers,
+so they are built in one place.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+OBS_TYPES = ("pointcloud", "pointcloud_pixels")
+
+
+def action_space(lower: np.ndarray, upper: np.ndarray) -> spaces.Box:
+    """Absolute joint targets inside the limits, then a gripper command in [0, 1]."""
+    return spaces.Box(
+        low=np.append(lower, 0.0).astype(np.float32),
+        high=np.append(upper, 1.0).astype(np.float32),
+        dtype=np.float32,
+    )
+
+
+def observation_space(
+    num_joints: int, num_points: int, obs_type: str, pixel_cameras: tuple[str, ...], image_size: tuple[int, int]
+) -> spaces.Dict:
+    """``agent_pos`` (joints + gripper opening), ``pointcloud`` and, on request, ``pixels``."""
+    if obs_type not in OBS_TYPES:
+        raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+    observation = {
+        "agent_pos": spaces.Box(-np.inf, np.inf, shape=(num_joints + 1,), dtype=np.float32),
+        "pointcloud": spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32),
+    }
+    if obs_type == "pointcloud_pixels":
+        width, height = image_size
+        observation["pixels"] = spaces.Dict(
+            {name: spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8) for name in pixel_cameras}
+        )
+    return spaces.Dict(observation)
+
+
+def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
+    """Ids of ``root`` and every body below it."""
+    bodies = set()
+    for body in range(model.nbody):
+        walker = body
+        while walker > 0 and walker != root:
+            walker = int(model.body_parentid[walker])
+        if walker == root:
+            bodies.add(body)
+    return bodies
+
+
+class ContactMonitor:
+    """Contacts between the robot and the scene, per step and summed over an episode.
+
+    Two counts: the arm without the hand (the whole-arm failure mode: an elbow on a
+    cabinet top), and the whole robot. Contacts with the bodies a task is meant to touch
+    (``manipulated_bodies``) are not scene contacts.
+    """
+
+    def __init__(self, model: mujoco.MjModel, robot_base: str, hand_bodies: tuple[str, ...],
+                 manipulated_bodies: tuple[str, ...]) -> None:
+        robot = subtree_bodies(model, model.body(robot_base).id)
+        hand = {model.body(name).id for name in hand_bodies}
+        self.robot_geom = np.isin(model.geom_bodyid, list(robot))
+        self.arm_geom = np.isin(model.geom_bodyid, list(robot - hand))
+        manipulated = [model.body(name).id for name in manipulated_bodies]
+        self.manipulated_geom = np.isin(model.geom_bodyid, manipulated)
+        self._steps = {"arm": 0, "robot_scene": 0}
+
+    def reset(self) -> None:
+        self._steps = {"arm": 0, "robot_scene": 0}
+
+    def counts(self, data: mujoco.MjData) -> dict[str, int]:
+        arm = robot_scene = 0
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = contact.geom1, contact.geom2
+            if self.robot_geom[g1] == self.robot_geom[g2]:
+                continue
+            other, robot = (g2, g1) if self.robot_geom[g1] else (g1, g2)
+            if self.manipulated_geom[other]:
+                continue
+            robot_scene += 1
+            arm += int(self.arm_geom[robot])
+        return {"arm": arm, "robot_scene": robot_scene}
+
+    def info(self, data: mujoco.MjData) -> dict[str, int]:
+        """This step's counts and the number of steps with contact so far (updates the sums)."""
+        counts = self.counts(data)
+        for key, value in counts.items():
+            self._steps[key] += int(value > 0)
+        return {
+            "arm_scene_contacts": counts["arm"],
+            "robot_scene_contacts": counts["robot_scene"],
+            "arm_scene_contact_steps": self._steps["arm"],
+            "robot_scene_contact_steps": self._steps["robot_scene"],
+        }
