@@ -11,6 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from lerobot_kadp.configuration_kadp import KADPConfig  # noqa: E402
 from lerobot_kadp.env_config import KADPEnvConfig  # noqa: E402
+from lerobot_kadp import processor_kadp  # noqa: E402,F401  (registers the output safety step)
 
 __version__ = "0.1.0"
 

@@ -1,35 +1,84 @@
 """Configuration of the Kinematics-Aware Diffusion Policy (KADP).
 
 Registering the class under the policy type ``kadp`` is what makes
-``lerobot-train --policy.type=kadp`` resolve. The fields here are the ones the
-kinematics core already needs (which robot, which node set, the paper's horizons and
-optimizer); the network and diffusion fields arrive with the policy itself.
+``lerobot-train --policy.type=kadp`` resolve; LeRobot then finds ``KADPPolicy`` in
+``modeling_kadp`` and ``make_kadp_pre_post_processors`` in ``processor_kadp`` by naming
+convention. Defaults follow Sections IV and V-A of the paper (T_o=2, T_a=8, T_e=4, 100
+training / 10 DDIM steps, sample prediction, AdamW 1e-4 / 1e-6); the network sizes come
+from a ``preset`` (``cpu`` fits a 2-core laptop, ``paper`` assumes a GPU).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from lerobot.configs import PreTrainedConfig
+from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_kadp.kinematics.registry import known_node_sets, known_robots
+from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots
 
 POLICY_TYPE = "kadp"
+POINTCLOUD_KEY = "observation.pointcloud"
+
+ACTION_SPACES = ("node", "joint")
+FORWARD_MAPS = ("exact", "mlp")
+
+# Network sizes per preset: (encoder hidden dims, encoder output dim, U-Net down dims).
+PRESETS: dict[str, tuple[tuple[int, ...], int, tuple[int, ...]]] = {
+    "cpu": ((64, 128, 256), 64, (64, 128, 256)),
+    "paper": ((64, 128, 256), 128, (256, 512, 1024)),
+}
+
+
+def _identity_normalization() -> dict[str, NormalizationMode]:
+    """Every feature type passes unchanged: KADP normalises by its own maps.
+
+    Point cloud and nodes share ONE isotropic workspace map and joints are scaled by
+    their limits; dataset min/max statistics per feature would give the point cloud and
+    the nodes different coordinates and break the consistent 3D frame the method rests on.
+    """
+    return {
+        "VISUAL": NormalizationMode.IDENTITY,
+        "STATE": NormalizationMode.IDENTITY,
+        "ENV": NormalizationMode.IDENTITY,
+        "ACTION": NormalizationMode.IDENTITY,
+    }
 
 
 @PreTrainedConfig.register_subclass(POLICY_TYPE)
 @dataclass
 class KADPConfig(PreTrainedConfig):
-    """Settings of a KADP policy; the defaults follow Sections IV and V-A of the paper.
+    """Settings of a KADP policy.
 
     Args:
         robot: name of the arm description the node features are computed for.
         nodes: node set on the arm body that represents state and action (``node8`` is
             the paper's default, ``node5`` and ``node3`` its ablations).
         n_obs_steps: observation history length T_o.
-        horizon: action prediction horizon T_a.
-        n_action_steps: actions executed per prediction T_e.
+        horizon: action prediction horizon T_a (divisible by 2 ** (len(down_dims) - 1)).
+        n_action_steps: actions executed per prediction T_e (<= horizon - n_obs_steps + 1).
+        action_space: ``node`` (KADP: diffusion over 3D node trajectories) or ``joint``
+            (the DP3-Joint baseline: diffusion in limit-normalised joint space, same networks).
+        kinematic_constraints: node space only; noise in joint space mapped through FK
+            (Section IV-B). False is the paper's "w/o KC" ablation: plain node diffusion.
+        forward_map: F_ik(A_0) used by the constrained forward process during training:
+            ``exact`` takes the dataset's own action joints (A_0 = FK(q) exactly), ``mlp``
+            the paper's frozen IK-MLP, fitted on the first training step and stored in the
+            checkpoint (``ik_mlp_*`` set its size and budget).
+        ik_node_weights: optional per-node weights Lambda of the sampling IK (Eq. 3).
+        workspace_low / workspace_high: the box the single isotropic affine map takes to
+            about [-1, 1]; point cloud and nodes share it.
+        gripper_max_opening: finger distance (m) of the fully open gripper; the observed
+            opening is scaled by it.
+        preset: ``cpu`` or ``paper``; fills ``encoder_dims``, ``encoder_out_dim`` and
+            ``down_dims`` when those are left unset.
+        do_mask_loss_for_padding: drop padded action steps (``action_is_pad``) from the
+            loss. Off by default: LeRobot pads by repeating the episode's last frame,
+            which is a valid "hold still" target.
+        num_train_timesteps / num_inference_steps / beta_schedule: DDPM training and DDIM
+            sampling schedules; prediction is always the clean sample (DP3, Eq. 8).
     """
 
     robot: str = "panda"
@@ -37,6 +86,34 @@ class KADPConfig(PreTrainedConfig):
     n_obs_steps: int = 2
     horizon: int = 8
     n_action_steps: int = 4
+
+    action_space: str = "node"
+    kinematic_constraints: bool = True
+    forward_map: str = "exact"
+    ik_node_weights: list[float] | None = None
+    ik_mlp_hidden_dim: int = 512
+    ik_mlp_steps: int = 6000
+    ik_mlp_batch_size: int = 1024
+
+    workspace_low: tuple[float, float, float] = (-0.4, -0.8, -0.1)
+    workspace_high: tuple[float, float, float] = (1.1, 0.8, 1.3)
+    gripper_max_opening: float = 0.08
+
+    preset: str = "cpu"
+    encoder_dims: tuple[int, ...] | None = None
+    encoder_out_dim: int | None = None
+    down_dims: tuple[int, ...] | None = None
+    kernel_size: int = 5
+    n_groups: int = 8
+    attention_heads: int = 4
+
+    num_train_timesteps: int = 100
+    num_inference_steps: int = 10
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: str = "sample"
+    do_mask_loss_for_padding: bool = False
+
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_identity_normalization)
 
     optimizer_lr: float = 1e-4
     optimizer_betas: tuple[float, float] = (0.95, 0.999)
@@ -53,12 +130,51 @@ class KADPConfig(PreTrainedConfig):
                 f"Unknown node set {self.nodes!r} for robot {self.robot!r}; "
                 f"known node sets: {known_node_sets(self.robot)}"
             )
-        if not 1 <= self.n_action_steps <= self.horizon:
-            raise ValueError(
-                f"n_action_steps must be in [1, horizon={self.horizon}], got {self.n_action_steps}"
-            )
         if self.n_obs_steps < 1:
             raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
+        if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
+            raise ValueError(
+                f"n_action_steps must be in [1, horizon - n_obs_steps + 1 = "
+                f"{self.horizon - self.n_obs_steps + 1}], got {self.n_action_steps}"
+            )
+        if self.action_space not in ACTION_SPACES:
+            raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
+        if self.forward_map not in FORWARD_MAPS:
+            raise ValueError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
+        if self.forward_map == "mlp" and self.nodes == "node3":
+            raise ValueError(
+                "forward_map='mlp' needs nodes that determine the configuration; node3 does not "
+                "(the paper runs node3 without kinematic constraints). Use forward_map='exact' "
+                "or kinematic_constraints=False."
+            )
+        if self.prediction_type != "sample":
+            raise ValueError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        encoder_dims, encoder_out_dim, down_dims = PRESETS[self.preset]
+        self.encoder_dims = tuple(self.encoder_dims or encoder_dims)
+        self.encoder_out_dim = int(self.encoder_out_dim or encoder_out_dim)
+        self.down_dims = tuple(self.down_dims or down_dims)
+        downsampling = 2 ** (len(self.down_dims) - 1)
+        if self.horizon % downsampling:
+            raise ValueError(
+                f"horizon={self.horizon} must be divisible by 2 ** (len(down_dims) - 1) = {downsampling}"
+            )
+        if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or not all(
+            h > lo for lo, h in zip(self.workspace_low, self.workspace_high)
+        ):
+            raise ValueError(
+                f"workspace_low/high need 3 values each with low < high, got {self.workspace_low}, {self.workspace_high}"
+            )
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise ValueError(
+                f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
+                f"got {self.num_inference_steps}"
+            )
+
+    @property
+    def num_joints(self) -> int:
+        return len(get_description(self.robot).joint_names)
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(
@@ -73,7 +189,39 @@ class KADPConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
-        """Checked against the dataset's features once the policy exists (policy issue)."""
+        """Reject datasets / envs KADP cannot read, naming the key and the shape expected.
+
+        KADP needs joint-space proprioception (``observation.state``: the arm's joints
+        plus the gripper opening), a point cloud (``observation.pointcloud``: (P, 3) in
+        the robot base frame) and joint-target actions (joints plus gripper command).
+        """
+        expected = self.num_joints + 1
+        inputs = self.input_features or {}
+        if OBS_STATE not in inputs:
+            raise ValueError(
+                f"KADP needs '{OBS_STATE}' ({self.num_joints} joints of {self.robot!r} + gripper opening = "
+                f"{expected} values) among the input features; got {sorted(inputs)}"
+            )
+        state_shape = tuple(inputs[OBS_STATE].shape)
+        if state_shape != (expected,):
+            raise ValueError(
+                f"'{OBS_STATE}' must have shape ({expected},) ({self.num_joints} joints of {self.robot!r} "
+                f"+ gripper opening), got {state_shape}"
+            )
+        if POINTCLOUD_KEY not in inputs:
+            raise ValueError(
+                f"KADP needs '{POINTCLOUD_KEY}' (a (num_points, 3) point cloud in the robot base frame) "
+                f"among the input features; got {sorted(inputs)}"
+            )
+        cloud_shape = tuple(inputs[POINTCLOUD_KEY].shape)
+        if len(cloud_shape) != 2 or cloud_shape[1] != 3:
+            raise ValueError(f"'{POINTCLOUD_KEY}' must have shape (num_points, 3), got {cloud_shape}")
+        outputs = self.output_features or {}
+        if ACTION in outputs and tuple(outputs[ACTION].shape) != (expected,):
+            raise ValueError(
+                f"'{ACTION}' must have shape ({expected},) ({self.num_joints} joint targets + gripper "
+                f"command), got {tuple(outputs[ACTION].shape)}"
+            )
 
     @property
     def observation_delta_indices(self) -> list[int]:

@@ -1,0 +1,371 @@
+"""KADP as a LeRobot policy: nodes in, nodes out, joints to the robot.
+
+Datasets and the simulator speak joints (``observation.state`` = 7 joints + gripper
+opening, ``action`` = 7 joint targets + gripper command); the policy turns them into the
+paper's representation itself, so a plain joint-space LeRobotDataset trains it:
+
+* state: nodes = FK(joints), in the ONE workspace map shared with the point cloud, plus
+  the gripper opening scaled to [-1, 1];
+* action: A_0 = FK(action joints) per step, flattened (N * 3), plus a gripper channel
+  (+1 close, -1 open) that diffuses as a plain Euclidean dimension alongside;
+* observation tokens: one point-cloud token (DP3-style encoder) and one state token per
+  observation step, with a learned embedding per slot, attended by the U-Net.
+
+Training follows Algorithm 1 (``KinematicDiffusion.add_noise``: joint-space noise mapped
+through FK when ``kinematic_constraints``), sampling Algorithm 2
+(``KinematicDiffusion.sample``: DDIM with one batched, warm-started mink IK per step).
+The gripper channel rides along by wrapping the network in a denoiser that also steps
+its own DDIM scheduler (same schedule), so no diffusion math is duplicated here.
+
+``action_space="joint"`` is the DP3-Joint baseline: the same networks diffuse limit-
+normalised joints directly and are conditioned on normalised joints.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812
+from diffusers import DDIMScheduler
+from torch import Tensor, nn
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.policies.utils import populate_queues
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+# Imported for its side effect: it registers the output safety step with LeRobot's
+# ProcessorStepRegistry, which lerobot-eval needs before it can load a checkpoint's
+# postprocessor (LeRobot imports modeling_kadp first, when it builds the policy).
+from lerobot_kadp import processor_kadp  # noqa: F401
+from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.kinematic_diffusion import KinematicDiffusion
+from lerobot_kadp.kinematics import RobotKinematics, load_robot
+from lerobot_kadp.kinematics.ik_mlp import IKMLP, train_ik_mlp
+from lerobot_kadp.point_encoder import PointCloudEncoder
+from lerobot_kadp.unet import CrossAttentionUNet1D
+from lerobot_kadp.workspace import WorkspaceNormalizer
+
+logger = logging.getLogger(__name__)
+
+GRIPPER_CLOSE_THRESHOLD = 0.5
+"""An action's gripper command closes the gripper at or above this value (gym_kadp's rule)."""
+
+
+def gripper_command_to_channel(command: Tensor) -> Tensor:
+    """Gripper command -> the diffused binary channel: +1 close, -1 open.
+
+    The paper found discrete gripper control more effective; +-1 matches the scale of the
+    other normalised dimensions, so the channel needs no statistics.
+    """
+    return torch.where(command >= GRIPPER_CLOSE_THRESHOLD, 1.0, -1.0).to(command.dtype)
+
+
+def gripper_channel_to_command(channel: Tensor) -> Tensor:
+    """Denoised channel -> command 1.0 (close) or 0.0 (open); the decision boundary is 0."""
+    return (channel > 0).to(channel.dtype)
+
+
+def _with_time_axis(x: Tensor, feature_ndim: int, steps: int) -> Tensor:
+    """(B, T, *feature) unchanged; (B, *feature) repeated to (B, steps, *feature)."""
+    if x.ndim == feature_ndim + 2:
+        return x
+    if x.ndim == feature_ndim + 1:
+        return x.unsqueeze(1).expand(-1, steps, *x.shape[1:])
+    raise ValueError(f"expected (B, T, ...) or (B, ...) with {feature_ndim} feature dims, got {tuple(x.shape)}")
+
+
+class KADPObservationEncoder(nn.Module):
+    """Observation -> tokens (B, 2 * T_o, cond_dim): one point-cloud and one state token per step.
+
+    Cross-attention is order-blind, so each token slot gets a learned embedding that says
+    which step and which modality it is.
+    """
+
+    def __init__(self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int) -> None:
+        super().__init__()
+        self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim)
+        self.state_encoder = nn.Sequential(
+            nn.Linear(state_dim, cond_dim), nn.Mish(), nn.Linear(cond_dim, cond_dim), nn.LayerNorm(cond_dim)
+        )
+        self.slot_embedding = nn.Parameter(torch.zeros(2 * n_obs_steps, cond_dim))
+        nn.init.normal_(self.slot_embedding, std=0.02)
+
+    def forward(self, clouds: Tensor, states: Tensor) -> Tensor:
+        """clouds (B, T_o, P, 3) normalised, states (B, T_o, state_dim) -> (B, 2 T_o, cond_dim)."""
+        tokens = torch.cat([self.point_encoder(clouds), self.state_encoder(states)], dim=1)
+        return tokens + self.slot_embedding
+
+
+class _GripperRidingDenoiser:
+    """The network as ``KinematicDiffusion.sample`` wants it, with the gripper channel riding along.
+
+    ``sample`` owns the node / joint-space iterate and calls this once per DDIM step with
+    the current nodes; the gripper iterate lives here and is stepped by its own DDIM
+    scheduler (same configuration, same timesteps) right after the shared prediction.
+    """
+
+    def __init__(self, network: nn.Module, tokens: Tensor, gripper_noise: Tensor, template: DDIMScheduler,
+                 num_inference_steps: int) -> None:
+        self.network = network
+        self.tokens = tokens
+        self.device = tokens.device
+        self.gripper = gripper_noise.to(torch.float32)
+        self.scheduler = DDIMScheduler.from_config(template.config)
+        self.scheduler.set_timesteps(num_inference_steps)
+
+    def __call__(self, nodes: Tensor, timesteps: Tensor) -> Tensor:
+        batch, horizon, num_nodes, _ = nodes.shape
+        sample = torch.cat([nodes.reshape(batch, horizon, num_nodes * 3), self.gripper], dim=-1)
+        prediction = self.network(sample.to(self.device), timesteps.to(self.device), self.tokens).cpu().float()
+        self.gripper = self.scheduler.step(prediction[..., -1:], int(timesteps[0]), self.gripper).prev_sample
+        return prediction[..., :-1].reshape(batch, horizon, num_nodes, 3)
+
+
+class KADPPolicy(PreTrainedPolicy):
+    """Kinematics-Aware Diffusion Policy (node space with kinematic constraints by default)."""
+
+    config_class = KADPConfig
+    name = "kadp"
+
+    def __init__(self, config: KADPConfig, **kwargs) -> None:
+        """``kwargs`` (dataset_stats, dataset_meta from LeRobot's factory) are unused:
+        KADP normalises by the workspace box and the joint limits, never by statistics."""
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.robot: RobotKinematics = load_robot(config.robot, config.nodes, node_weights=config.ik_node_weights)
+        self.workspace = WorkspaceNormalizer(config.workspace_low, config.workspace_high)
+        self.diffusion = KinematicDiffusion(
+            self.robot, self.workspace,
+            num_train_timesteps=config.num_train_timesteps,
+            num_inference_steps=config.num_inference_steps,
+            beta_schedule=config.beta_schedule,
+            constrained=config.kinematic_constraints,
+        )
+        num_joints, num_nodes = self.robot.num_joints, self.robot.num_nodes
+        if config.action_space == "node":
+            self.action_dim = num_nodes * 3 + 1
+            state_dim = num_nodes * 3 + 1
+        else:
+            self.action_dim = num_joints + 1
+            state_dim = num_joints + 1
+        self.observation_encoder = KADPObservationEncoder(
+            state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim
+        )
+        self.unet = CrossAttentionUNet1D(
+            self.action_dim, config.encoder_out_dim, config.down_dims,
+            kernel=config.kernel_size, groups=config.n_groups, heads=config.attention_heads,
+        )
+        if self._uses_ik_mlp:
+            # Built now so that the checkpoint has its weights; fitted on the first forward.
+            self.ik_mlp = IKMLP.for_robot(self.robot, config.ik_mlp_hidden_dim)
+            self.ik_mlp.requires_grad_(False)
+            self.register_buffer("ik_mlp_fitted", torch.zeros((), dtype=torch.bool))
+        self.last_ik_error_mm: float | None = None
+        self.last_ik_error_mm_per_sample: Tensor | None = None
+        self._queues: dict[str, deque] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ LeRobot API
+    @property
+    def _uses_ik_mlp(self) -> bool:
+        c = self.config
+        return c.action_space == "node" and c.kinematic_constraints and c.forward_map == "mlp"
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        """Everything but the frozen IK-MLP."""
+        return [p for name, p in self.named_parameters() if not name.startswith("ik_mlp.")]
+
+    def reset(self) -> None:
+        """Clear the observation history and the action queue; call on every env reset."""
+        self._queues = {
+            OBS_STATE: deque(maxlen=self.config.n_obs_steps),
+            POINTCLOUD_KEY: deque(maxlen=self.config.n_obs_steps),
+            ACTION: deque(maxlen=self.config.n_action_steps),
+        }
+
+    def noise_shape(self, batch_size: int) -> tuple[int, int, int]:
+        """Shape of the ``noise`` argument of :meth:`predict_action_chunk`.
+
+        The last axis is the diffusion space (joints when constrained, flattened nodes
+        when not, normalised joints in joint space) followed by the gripper channel.
+        """
+        if self.config.action_space == "joint":
+            return (batch_size, self.config.horizon, self.robot.num_joints + 1)
+        inner = self.diffusion.noise_shape(batch_size, self.config.horizon)
+        return (batch_size, self.config.horizon, int(np.prod(inner[2:])) + 1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """One action (B, 8) for the current step, from a queue refilled every ``n_action_steps``.
+
+        The chunk starts at the oldest observation step (as in LeRobot's diffusion policy),
+        so the action of the current step is index ``n_obs_steps - 1``.
+        """
+        batch = {k: v for k, v in batch.items() if k != ACTION}
+        self._queues = populate_queues(self._queues, batch)
+        if len(self._queues[ACTION]) == 0:
+            stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in (OBS_STATE, POINTCLOUD_KEY)}
+            chunk = self.predict_action_chunk(stacked, noise=noise)
+            start = self.config.n_obs_steps - 1
+            self._queues[ACTION].extend(chunk[:, start : start + self.config.n_action_steps].transpose(0, 1))
+        return self._queues[ACTION].popleft()
+
+    @torch.no_grad()
+    def predict_action_chunk(
+        self, batch: dict[str, Tensor], noise: Tensor | None = None, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Actions (B, horizon, J + 1): IK joints (finite, inside limits) and gripper 0 / 1.
+
+        Observations are (B, T_o, ...) or, for a single step, (B, ...) (repeated). The IK
+        warm start is the latest observed configuration. ``noise`` (see
+        :meth:`noise_shape`) or ``generator`` make the result reproducible.
+        """
+        clouds, states, joints = self._observation_inputs(batch)
+        tokens = self.observation_encoder(clouds, states)
+        batch_size = tokens.shape[0]
+        if noise is None:
+            noise = torch.randn(self.noise_shape(batch_size), generator=generator)
+        noise = noise.detach().cpu().to(torch.float32)
+        if tuple(noise.shape) != self.noise_shape(batch_size):
+            raise ValueError(f"noise must have shape {self.noise_shape(batch_size)}, got {tuple(noise.shape)}")
+        current = joints[:, -1].detach().cpu().double().numpy()
+        current = np.clip(current, self.robot.lower, self.robot.upper)
+        if self.config.action_space == "joint":
+            arm, gripper = self._sample_joint_space(tokens, noise)
+            ik_error_m = torch.zeros(batch_size)
+        else:
+            arm, gripper, ik_error_m = self._sample_node_space(tokens, noise, current)
+        lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
+        upper = torch.as_tensor(self.robot.upper, dtype=torch.float32)
+        arm = torch.clamp(torch.nan_to_num(arm.float(), nan=0.0), lower, upper)
+        self.last_ik_error_mm_per_sample = ik_error_m * 1000.0
+        self.last_ik_error_mm = float(self.last_ik_error_mm_per_sample.mean())
+        actions = torch.cat([arm, gripper_channel_to_command(gripper)], dim=-1)
+        return actions.to(device=joints.device)
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Diffusion loss MSE(A_0, mu_theta(A_k, O, k)) (Eq. 8) on a dataset batch.
+
+        ``reduction="none"`` returns one loss per sample (LeRobot's sample weighting).
+        Padded action steps (``action_is_pad``) count unless ``do_mask_loss_for_padding``.
+        """
+        if ACTION not in batch:
+            raise ValueError(f"KADPPolicy.forward needs '{ACTION}' (B, horizon, {self.robot.num_joints + 1})")
+        clouds, states, _ = self._observation_inputs(batch)
+        actions = batch[ACTION]
+        expected = (self.config.horizon, self.robot.num_joints + 1)
+        if actions.ndim != 3 or tuple(actions.shape[1:]) != expected:
+            raise ValueError(f"'{ACTION}' must have shape (B, {expected[0]}, {expected[1]}), got {tuple(actions.shape)}")
+        tokens = self.observation_encoder(clouds, states)
+        target, noisy, timesteps = self._noisy_training_pair(actions)
+        prediction = self.unet(noisy, timesteps, tokens)
+        loss = F.mse_loss(prediction, target, reduction="none")
+        if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
+            keep = (~batch["action_is_pad"].bool()).unsqueeze(-1).to(loss.dtype)
+            per_sample = (loss * keep).sum(dim=(1, 2)) / (keep.sum(dim=(1, 2)) * loss.shape[-1]).clamp(min=1)
+        else:
+            per_sample = loss.mean(dim=(1, 2))
+        if reduction == "none":
+            return per_sample, {"loss": float(per_sample.mean().detach())}
+        mean = per_sample.mean()
+        return mean, {"loss": float(mean.detach())}
+
+    # ------------------------------------------------------------------ representation
+    def _observation_inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        """(normalised clouds (B, T_o, P, 3), state features (B, T_o, S), joints (B, T_o, J))."""
+        for key in (OBS_STATE, POINTCLOUD_KEY):
+            if key not in batch:
+                raise ValueError(f"KADPPolicy needs '{key}' in the batch; got keys {sorted(batch)}")
+        steps = self.config.n_obs_steps
+        state = _with_time_axis(batch[OBS_STATE], 1, steps).float()
+        clouds = _with_time_axis(batch[POINTCLOUD_KEY], 2, steps).float()
+        num_joints = self.robot.num_joints
+        if state.shape[-1] != num_joints + 1 or clouds.shape[-1] != 3 or state.shape[1] != steps:
+            raise ValueError(
+                f"expected '{OBS_STATE}' (B, {steps}, {num_joints + 1}) and '{POINTCLOUD_KEY}' (B, {steps}, P, 3); "
+                f"got {tuple(state.shape)} and {tuple(clouds.shape)}"
+            )
+        joints = state[..., :num_joints]
+        opening = state[..., num_joints:] / self.config.gripper_max_opening * 2.0 - 1.0
+        if self.config.action_space == "node":
+            arm = self.workspace.normalize(self.robot.fk(joints)).flatten(-2)
+        else:
+            arm = self.diffusion.joints.normalize(joints)
+        states = torch.cat([arm, opening], dim=-1)
+        return self.workspace.normalize(clouds), states, joints
+
+    def _noisy_training_pair(self, actions: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(A_0 (B, H, D), A_k (B, H, D), k (B,)) for one training step."""
+        batch, horizon = actions.shape[:2]
+        device = actions.device
+        num_joints = self.robot.num_joints
+        joints = actions[..., :num_joints].float()
+        gripper = gripper_command_to_channel(actions[..., num_joints:].float())
+        timesteps = torch.randint(0, self.config.num_train_timesteps, (batch,), device=device)
+        gripper_noisy = self.diffusion.train_scheduler.add_noise(gripper, torch.randn_like(gripper), timesteps)
+        if self.config.action_space == "joint":
+            u0 = self.diffusion.joints.normalize(joints)
+            u_k = self.diffusion.train_scheduler.add_noise(u0, torch.randn_like(u0), timesteps)
+            return torch.cat([u0, gripper], -1), torch.cat([u_k, gripper_noisy], -1), timesteps
+        with torch.no_grad():
+            metric_nodes = self.robot.fk(joints)
+            clean_nodes = self.workspace.normalize(metric_nodes)
+            clean_joints = self._forward_map(metric_nodes, joints) if self.config.kinematic_constraints else None
+        noise = torch.randn(self.diffusion.noise_shape(batch, horizon), device=device)
+        noisy_nodes = self.diffusion.add_noise(clean_nodes, clean_joints, noise, timesteps)
+        target = torch.cat([clean_nodes.flatten(-2), gripper], dim=-1)
+        noisy = torch.cat([noisy_nodes.flatten(-2), gripper_noisy], dim=-1)
+        return target, noisy, timesteps
+
+    def _forward_map(self, metric_nodes: Tensor, joints: Tensor) -> Tensor:
+        """F_ik(A_0) of the constrained forward process: dataset joints or the IK-MLP."""
+        if not self._uses_ik_mlp:
+            return joints
+        if not bool(self.ik_mlp_fitted):
+            self._fit_ik_mlp(joints)
+        return self.ik_mlp(metric_nodes)
+
+    def _fit_ik_mlp(self, joints: Tensor) -> None:
+        """Fit the IK-MLP once (the first batch's joints are mixed into its samples).
+
+        The flag buffer travels with the checkpoint, so ``from_pretrained`` never refits.
+        """
+        logger.info("KADP: fitting the IK-MLP (%d steps) before the first training step", self.config.ik_mlp_steps)
+        with torch.enable_grad(), torch.inference_mode(False):
+            module, accuracy, seconds = train_ik_mlp(
+                self.robot, steps=self.config.ik_mlp_steps, batch_size=self.config.ik_mlp_batch_size,
+                hidden_dim=self.config.ik_mlp_hidden_dim,
+                dataset_joints=joints.detach().reshape(-1, joints.shape[-1]).cpu().numpy(), progress=False,
+            )
+        logger.info("KADP: IK-MLP fitted in %.1f s, node error %.2f mm", seconds, accuracy.node_error_mm)
+        device = self.ik_mlp_fitted.device
+        self.ik_mlp.load_state_dict(module.state_dict())
+        self.ik_mlp.to(device).eval()
+        self.ik_mlp_fitted.fill_(True)
+
+    # ------------------------------------------------------------------ sampling
+    def _sample_node_space(self, tokens: Tensor, noise: Tensor, current: np.ndarray) -> tuple[Tensor, Tensor, Tensor]:
+        """Algorithm 2 for the nodes, the gripper channel alongside; returns (joints, channel, IK error m)."""
+        inner_shape = self.diffusion.noise_shape(noise.shape[0], self.config.horizon)
+        node_noise = noise[..., :-1].reshape(inner_shape)
+        denoiser = _GripperRidingDenoiser(
+            self.unet, tokens, noise[..., -1:], self.diffusion.sample_scheduler, self.config.num_inference_steps
+        )
+        result = self.diffusion.sample(denoiser, current, self.config.horizon, noise=node_noise)
+        return result.joints, denoiser.gripper, result.ik_error
+
+    def _sample_joint_space(self, tokens: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
+        """Plain DDIM in normalised joint space (the DP3-Joint baseline); returns (joints, channel)."""
+        scheduler = DDIMScheduler.from_config(self.diffusion.sample_scheduler.config)
+        scheduler.set_timesteps(self.config.num_inference_steps)
+        sample = noise
+        for t in scheduler.timesteps:
+            timesteps = torch.full((noise.shape[0],), int(t), dtype=torch.long, device=tokens.device)
+            prediction = self.unet(sample.to(tokens.device), timesteps, tokens).cpu().float()
+            sample = scheduler.step(prediction, t, sample).prev_sample
+        joints = self.diffusion.joints.denormalize(sample[..., :-1].clamp(-1.0, 1.0))
+        return joints, sample[..., -1:]

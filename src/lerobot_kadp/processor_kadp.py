@@ -1,0 +1,156 @@
+"""Pre- and post-processing pipelines of KADP.
+
+Input: LeRobot's default steps (rename, add batch dimension, move to device), a step
+that batches a lone (P, 3) point cloud, and an identity normaliser: KADP normalises inside the policy, by ONE workspace map shared by
+point cloud and nodes and by the joint limits, because per-feature dataset statistics
+would put the point cloud and the nodes in different frames.
+
+Output: a safety step (:class:`KADPActionSafetyProcessorStep`) that every command
+crosses before it reaches a robot, then the move back to the CPU. The step is
+registered with LeRobot's ``ProcessorStepRegistry``, so it is saved with the checkpoint
+(``policy_postprocessor.json``) and rebuilt by ``lerobot-eval`` from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+from lerobot.configs.types import PipelineFeatureType, PolicyFeature
+from lerobot.lerobot_types import PolicyAction
+from lerobot.processor import (
+    ObservationProcessorStep,
+    PolicyActionProcessorStep,
+    PolicyProcessorPipeline,
+    ProcessorStepRegistry,
+)
+from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
+
+from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.kinematics import load_robot
+
+SAFETY_STEP_NAME = "kadp_action_safety_processor"
+POINTCLOUD_BATCH_STEP_NAME = "kadp_pointcloud_batch_processor"
+
+
+@ProcessorStepRegistry.register(POINTCLOUD_BATCH_STEP_NAME)
+@dataclass
+class PointCloudBatchProcessorStep(ObservationProcessorStep):
+    """Give a single (P, 3) point cloud a batch axis, (1, P, 3).
+
+    LeRobot's batch step knows states (1-D) and images (3-D) but not point clouds; a
+    robot or a single unbatched observation would otherwise reach the policy as (P, 3).
+    Batched clouds ((B, P, 3) from lerobot-eval, (B, T_o, P, 3) from a dataset) pass.
+    """
+
+    key: str = POINTCLOUD_KEY
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        cloud = observation.get(self.key)
+        if isinstance(cloud, torch.Tensor) and cloud.ndim == 2:
+            observation[self.key] = cloud.unsqueeze(0)
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {"key": self.key}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
+@ProcessorStepRegistry.register(SAFETY_STEP_NAME)
+@dataclass
+class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
+    """Make every action (..., J + 1) safe to send: finite, inside joint limits, binary gripper.
+
+    Non-finite joint values are replaced by the last safe action this step emitted for
+    the same batch shape (holding still is the safe answer), else by ``home``; then the
+    joints are clamped to ``[lower, upper]`` and the gripper command becomes 1.0 (close)
+    at or above ``gripper_threshold``, else 0.0 (a NaN gripper keeps its last command,
+    else opens). ``reset()`` forgets the last action (LeRobot calls it between episodes).
+
+    Attributes:
+        lower, upper, home: joint limits and fallback configuration (radians), one value per joint.
+        gripper_threshold: close at or above this command.
+    """
+
+    lower: list[float] = field(default_factory=list)
+    upper: list[float] = field(default_factory=list)
+    home: list[float] = field(default_factory=list)
+    gripper_threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (len(self.lower) == len(self.upper) == len(self.home)) or not self.lower:
+            raise ValueError("lower, upper and home need one value per joint, the same count each")
+        if any(hi <= lo for lo, hi in zip(self.lower, self.upper)):
+            raise ValueError(f"joint limits need lower < upper, got {self.lower} and {self.upper}")
+        self._last: torch.Tensor | None = None
+
+    def action(self, action: PolicyAction) -> PolicyAction:
+        num_joints = len(self.lower)
+        if action.shape[-1] != num_joints + 1:
+            raise ValueError(f"KADP actions have {num_joints} joints + gripper = {num_joints + 1} values, got shape {tuple(action.shape)}")
+        action = action.float()
+        lower = torch.as_tensor(self.lower, dtype=action.dtype, device=action.device)
+        upper = torch.as_tensor(self.upper, dtype=action.dtype, device=action.device)
+        if self._last is not None and self._last.shape == action.shape:
+            fallback = self._last.to(action.device)
+        else:
+            home = torch.as_tensor(self.home, dtype=action.dtype, device=action.device)
+            fallback = torch.cat([home, home.new_zeros(1)]).expand_as(action)
+        safe = torch.where(torch.isfinite(action), action, fallback)
+        joints = torch.maximum(torch.minimum(safe[..., :num_joints], upper), lower)
+        gripper = (safe[..., num_joints:] >= self.gripper_threshold).to(action.dtype)
+        result = torch.cat([joints, gripper], dim=-1)
+        self._last = result.detach().clone()
+        return result
+
+    def reset(self) -> None:
+        self._last = None
+
+    def get_config(self) -> dict[str, Any]:
+        return {
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+            "home": list(self.home),
+            "gripper_threshold": self.gripper_threshold,
+        }
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
+def make_safety_step(config: KADPConfig) -> KADPActionSafetyProcessorStep:
+    """The safety step for ``config.robot`` (limits and home read from its description)."""
+    robot = load_robot(config.robot, config.nodes)
+    return KADPActionSafetyProcessorStep(
+        lower=[float(x) for x in robot.lower],
+        upper=[float(x) for x in robot.upper],
+        home=[float(x) for x in robot.home],
+    )
+
+
+def make_kadp_pre_post_processors(
+    config: KADPConfig,
+    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
+    **kwargs: Any,
+) -> tuple[PolicyProcessorPipeline, PolicyProcessorPipeline]:
+    """(preprocessor, postprocessor) for a KADP policy.
+
+    ``dataset_stats`` is accepted for LeRobot's factory; with KADP's identity
+    normalisation mapping the statistics never change a value.
+    """
+    steps = make_default_policy_processor_steps(config, dataset_stats)
+    return make_policy_processor_pipelines(
+        input_steps=[
+            steps.rename_observations, steps.add_batch_dim, PointCloudBatchProcessorStep(), steps.to_device,
+            steps.normalize,
+        ],
+        output_steps=[steps.unnormalize, make_safety_step(config), steps.to_cpu],
+    )

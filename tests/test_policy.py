@@ -1,0 +1,300 @@
+"""KADPPolicy, its config and processors; and the policy through lerobot-train / lerobot-eval."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.modeling_kadp import KADPPolicy
+from lerobot_kadp.processor_kadp import KADPActionSafetyProcessorStep, make_kadp_pre_post_processors
+
+NUM_POINTS = 64
+BATCH = 2
+
+
+def features(num_points: int = NUM_POINTS, state_dim: int = 8, with_cloud: bool = True) -> dict:
+    inputs = {"observation.state": PolicyFeature(FeatureType.STATE, (state_dim,))}
+    if with_cloud:
+        inputs[POINTCLOUD_KEY] = PolicyFeature(FeatureType.STATE, (num_points, 3))
+    return {"input_features": inputs, "output_features": {"action": PolicyFeature(FeatureType.ACTION, (8,))}}
+
+
+def make_policy(**overrides) -> KADPPolicy:
+    torch.manual_seed(0)
+    return KADPPolicy(KADPConfig(device="cpu", **features(), **overrides))
+
+
+def observation(panda, seed: int = 0) -> dict[str, torch.Tensor]:
+    """Random but valid inputs: configurations inside the limits, a random cloud in the box."""
+    q = panda.random_configurations(BATCH, margin=0.1, seed=seed)
+    gen = torch.Generator().manual_seed(seed)
+    state = torch.cat([torch.as_tensor(q, dtype=torch.float32), torch.full((BATCH, 1), 0.08)], dim=-1)
+    state = torch.stack([state, state], dim=1)  # (B, T_o=2, 8)
+    low, high = torch.tensor([-0.4, -0.8, -0.1]), torch.tensor([1.1, 0.8, 1.3])
+    cloud = low + (high - low) * torch.rand(BATCH, 2, NUM_POINTS, 3, generator=gen)
+    return {"observation.state": state, POINTCLOUD_KEY: cloud}
+
+
+def training_batch(panda, seed: int = 0) -> dict[str, torch.Tensor]:
+    batch = observation(panda, seed)
+    start = batch["observation.state"][:, -1, :7]
+    steps = torch.linspace(0, 0.1, 8)[None, :, None]
+    lower = torch.as_tensor(panda.lower, dtype=torch.float32)
+    upper = torch.as_tensor(panda.upper, dtype=torch.float32)
+    joints = torch.clamp(start[:, None] + steps, lower, upper)
+    gripper = torch.tensor([0.0] * 4 + [1.0] * 4).expand(BATCH, 8)[..., None]
+    batch["action"] = torch.cat([joints, gripper], dim=-1)
+    batch["action_is_pad"] = torch.zeros(BATCH, 8, dtype=torch.bool)
+    return batch
+
+
+@pytest.fixture(scope="module")
+def policy() -> KADPPolicy:
+    return make_policy()
+
+
+def assert_safe_actions(actions: torch.Tensor, panda) -> None:
+    assert actions.shape == (BATCH, 8, 8)
+    assert torch.isfinite(actions).all()
+    joints = actions[..., :7].numpy()
+    assert np.all(joints >= panda.lower - 1e-6) and np.all(joints <= panda.upper + 1e-6)
+    assert set(actions[..., 7].unique().tolist()) <= {0.0, 1.0}
+
+
+# ---------------------------------------------------------------------------- training
+def test_forward_returns_a_finite_scalar_loss_with_gradients(policy, panda):
+    policy.train()
+    policy.zero_grad()
+    loss, info = policy.forward(training_batch(panda))
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    assert info["loss"] == pytest.approx(loss.item())
+    loss.backward()
+    for name in ("unet", "observation_encoder.point_encoder", "observation_encoder.state_encoder"):
+        grads = [p.grad for n, p in policy.named_parameters() if n.startswith(name)]
+        assert grads and all(g is not None and torch.isfinite(g).all() for g in grads), name
+        assert any(g.abs().sum() > 0 for g in grads), name
+
+
+def test_per_sample_loss_and_padding_mask(panda):
+    policy = make_policy(do_mask_loss_for_padding=True)
+    batch = training_batch(panda)
+    torch.manual_seed(1)
+    per_sample, _ = policy.forward(batch, reduction="none")
+    assert per_sample.shape == (BATCH,) and torch.isfinite(per_sample).all()
+    batch["action_is_pad"][:, 4:] = True
+    batch["action"][:, 4:, :7] = 100.0  # garbage in padded steps must not reach the loss
+    torch.manual_seed(1)
+    masked, _ = policy.forward(batch, reduction="none")
+    assert torch.isfinite(masked).all() and masked.max() < 10
+
+
+def test_unconstrained_and_joint_space_variants_train(panda):
+    for overrides in ({"kinematic_constraints": False}, {"action_space": "joint"}):
+        loss, _ = make_policy(**overrides).forward(training_batch(panda))
+        assert torch.isfinite(loss), overrides
+
+
+# ---------------------------------------------------------------------------- sampling
+def test_predict_action_chunk_is_safe_and_kinematically_consistent(policy, panda):
+    """Random weights, random inputs: joints inside limits, finite, IK error near zero with KC."""
+    policy.eval()
+    actions = policy.predict_action_chunk(observation(panda), generator=torch.Generator().manual_seed(0))
+    assert_safe_actions(actions, panda)
+    assert policy.last_ik_error_mm is not None
+    assert policy.last_ik_error_mm_per_sample.shape == (BATCH,)
+    assert policy.last_ik_error_mm < 1.0  # < 1e-3 m: the nodes are FK of the joints
+
+
+def test_without_constraints_the_ik_error_is_reported_and_actions_stay_safe(panda):
+    policy = make_policy(kinematic_constraints=False).eval()
+    actions = policy.predict_action_chunk(observation(panda), generator=torch.Generator().manual_seed(0))
+    assert_safe_actions(actions, panda)
+    assert policy.last_ik_error_mm > 1.0  # random nodes are not a configuration
+
+
+def test_joint_space_baseline_samples_safe_actions(panda):
+    policy = make_policy(action_space="joint").eval()
+    assert_safe_actions(policy.predict_action_chunk(observation(panda)), panda)
+
+
+def test_same_noise_gives_the_same_chunk_and_wrong_noise_is_rejected(policy, panda):
+    policy.eval()
+    noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(3))
+    first = policy.predict_action_chunk(observation(panda), noise=noise)
+    second = policy.predict_action_chunk(observation(panda), noise=noise)
+    torch.testing.assert_close(first, second, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="noise must have shape"):
+        policy.predict_action_chunk(observation(panda), noise=torch.zeros(BATCH, 8, 3))
+
+
+def test_select_action_executes_the_chunk_after_the_observation_offset(policy, panda):
+    """One chunk per n_action_steps, starting at index n_obs_steps - 1; reset() starts over."""
+    policy.eval()
+    policy.reset()
+    single = {key: value[:, -1] for key, value in observation(panda, seed=5).items()}  # env steps: no time axis
+    # A fresh queue repeats the first observation T_o times.
+    obs = {key: torch.stack([value, value], dim=1) for key, value in single.items()}
+    noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(4))
+    chunk = policy.predict_action_chunk(obs, noise=noise)
+    steps = [policy.select_action(dict(single), noise=noise) for _ in range(policy.config.n_action_steps)]
+    torch.testing.assert_close(torch.stack(steps, dim=1), chunk[:, 1:5], rtol=0, atol=0)
+    assert len(policy._queues["action"]) == 0
+    policy.reset()
+    assert all(len(queue) == 0 for queue in policy._queues.values())
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def test_save_and_load_give_identical_actions(policy, panda, tmp_path):
+    policy.eval()
+    noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(7))
+    before = policy.predict_action_chunk(observation(panda), noise=noise)
+    policy.save_pretrained(tmp_path)
+    loaded = KADPPolicy.from_pretrained(tmp_path)
+    after = loaded.predict_action_chunk(observation(panda), noise=noise)
+    torch.testing.assert_close(before, after, rtol=0, atol=0)
+
+
+def test_ik_mlp_forward_map_is_fitted_once_and_stored(panda, tmp_path):
+    policy = make_policy(forward_map="mlp", ik_mlp_steps=5, ik_mlp_hidden_dim=16, ik_mlp_batch_size=32)
+    assert not bool(policy.ik_mlp_fitted)
+    assert not any(p is q for p in policy.get_optim_params() for q in policy.ik_mlp.parameters())
+    loss, _ = policy.forward(training_batch(panda))
+    assert torch.isfinite(loss) and bool(policy.ik_mlp_fitted)
+    policy.save_pretrained(tmp_path)
+    loaded = KADPPolicy.from_pretrained(tmp_path)
+    assert bool(loaded.ik_mlp_fitted)
+    weights = {k: v.clone() for k, v in loaded.ik_mlp.state_dict().items()}
+    torch.testing.assert_close(weights, policy.ik_mlp.state_dict())
+    loaded.train()
+    loaded.forward(training_batch(panda))  # must not refit
+    torch.testing.assert_close(loaded.ik_mlp.state_dict(), weights)
+
+
+# ---------------------------------------------------------------------------- validation
+def test_validate_features_names_the_missing_point_cloud():
+    with pytest.raises(ValueError, match="observation.pointcloud"):
+        KADPPolicy(KADPConfig(device="cpu", **features(with_cloud=False)))
+
+
+def test_validate_features_rejects_a_state_of_the_wrong_size():
+    with pytest.raises(ValueError, match=r"observation.state.*\(8,\)"):
+        KADPPolicy(KADPConfig(device="cpu", **features(state_dim=7)))
+
+
+def test_config_rejects_bad_settings():
+    with pytest.raises(ValueError, match="action_space"):
+        KADPConfig(device="cpu", action_space="ee")
+    with pytest.raises(ValueError, match="node3"):
+        KADPConfig(device="cpu", nodes="node3", forward_map="mlp")
+    with pytest.raises(ValueError, match="horizon"):
+        KADPConfig(device="cpu", horizon=6)
+    paper = KADPConfig(device="cpu", preset="paper")
+    assert paper.down_dims == (256, 512, 1024)
+
+
+# ---------------------------------------------------------------------------- processors
+def test_safety_step_makes_any_action_safe(panda):
+    step = KADPActionSafetyProcessorStep(
+        lower=list(panda.lower), upper=list(panda.upper), home=list(panda.home)
+    )
+    action = torch.tensor([[float("nan"), 10.0, -10.0, -1.0, 0.0, 0.0, float("inf"), 0.7]])
+    safe = step.action(action)
+    assert torch.isfinite(safe).all()
+    assert safe[0, 0] == pytest.approx(panda.home[0]) and safe[0, 6] == pytest.approx(panda.home[6])
+    assert safe[0, 1] == pytest.approx(panda.upper[1]) and safe[0, 2] == pytest.approx(panda.lower[2])
+    assert safe[0, 7] == 1.0
+    # A later NaN holds the last safe command rather than jumping home.
+    again = step.action(torch.tensor([[float("nan")] * 8]))
+    torch.testing.assert_close(again, safe)
+    step.reset()
+    with pytest.raises(ValueError, match="8 values"):
+        step.action(torch.zeros(1, 7))
+
+
+def test_processors_save_and_load_with_the_safety_step(tmp_path, panda):
+    from lerobot.processor import PolicyProcessorPipeline
+    from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+
+    config = KADPConfig(device="cpu", **features())
+    preprocessor, postprocessor = make_kadp_pre_post_processors(config)
+    postprocessor.save_pretrained(tmp_path)
+    loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_postprocessor.json",
+        to_transition=policy_action_to_transition, to_output=transition_to_policy_action,
+    )
+    assert any(isinstance(step, KADPActionSafetyProcessorStep) for step in loaded.steps)
+    out = loaded(torch.tensor([[0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2]]))
+    assert out[0, 1] == pytest.approx(panda.upper[1]) and out[0, 3] == pytest.approx(panda.upper[3])
+    assert out[0, 7] == 0.0
+    # Identity normalisation: observations pass unchanged (only a batch axis is added).
+    obs = observation(panda)
+    processed = preprocessor({key: value[0, -1] for key, value in obs.items()})
+    torch.testing.assert_close(processed[POINTCLOUD_KEY][0], obs[POINTCLOUD_KEY][0, -1])
+
+
+# ---------------------------------------------------------------------------- the real CLIs
+def script(name: str) -> str:
+    found = shutil.which(name, path=str(Path(sys.executable).parent))
+    assert found, f"console script {name} is not installed next to {sys.executable}"
+    return found
+
+
+def run(*args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout, env=env)
+
+
+CLI_POINTS = "256"
+
+
+def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
+    """Record 1 demo, train 4 steps (eval + checkpoint at step 4), evaluate the checkpoint."""
+    dataset = tmp_path / "dataset"
+    done = run(script("kadp-collect"), "--task", "PickCube-v0", "--episodes", "1", "--root", str(dataset),
+               "--repo-id", "local/kadp_cli", "--num-points", CLI_POINTS, "--no-progress")
+    assert done.returncode == 0, done.stderr[-3000:]
+
+    out = tmp_path / "train"
+    env_args = ["--env.type=kadp", "--env.task=PickCube-v0", f"--env.num_points={CLI_POINTS}", "--env.episode_length=30"]
+    done = run(
+        script("lerobot-train"), "--policy.type=kadp", "--dataset.repo_id=local/kadp_cli", f"--dataset.root={dataset}",
+        *env_args, "--policy.device=cpu", "--policy.push_to_hub=false", "--steps=4", "--batch_size=2",
+        "--env_eval_freq=4", "--eval.n_episodes=1", "--eval.batch_size=1", "--save_freq=4", "--log_freq=1",
+        "--num_workers=0", f"--output_dir={out}",
+    )
+    assert done.returncode == 0, done.stderr[-5000:]
+    log = done.stdout + done.stderr
+    losses = [float(part.split(":")[1]) for part in log.split() if part.startswith("loss:")]
+    assert len(losses) == 4 and all(np.isfinite(losses)), losses
+    assert "pc_success" in log
+    checkpoint = out / "checkpoints" / "last" / "pretrained_model"
+    assert (checkpoint / "model.safetensors").is_file()
+    assert "kadp_action_safety_processor" in (checkpoint / "policy_postprocessor.json").read_text()
+
+    eval_out = tmp_path / "eval"
+    done = run(
+        script("lerobot-eval"), f"--policy.path={checkpoint}", *env_args, "--eval.n_episodes=1",
+        "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={eval_out}",
+    )
+    assert done.returncode == 0, done.stderr[-5000:]
+    assert "pc_success" in done.stdout + done.stderr
+    info = json.loads((eval_out / "eval_info.json").read_text())
+    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+
+    loaded = KADPPolicy.from_pretrained(checkpoint)
+    again = KADPPolicy.from_pretrained(checkpoint)
+    obs = observation(panda)
+    obs[POINTCLOUD_KEY] = torch.rand(BATCH, 2, int(CLI_POINTS), 3)
+    noise = torch.randn(loaded.noise_shape(BATCH), generator=torch.Generator().manual_seed(0))
+    first = loaded.predict_action_chunk(obs, noise=noise)
+    assert_safe_actions(first, panda)
+    torch.testing.assert_close(first, again.predict_action_chunk(obs, noise=noise), rtol=0, atol=0)
