@@ -1,0 +1,118 @@
+"""``kadp-quickstart``: demonstrations -> training -> evaluation, on CPU, in one command.
+
+1. records expert demonstrations of the task with ``kadp-collect`` (kept and resumed in
+   the output folder, so a second run reuses them);
+2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``;
+3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
+   rate, the path of an evaluation video and the time taken.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def _run(command: list[str], log: Path) -> None:
+    """Run a CLI, streaming its output to the terminal and to a log file.
+
+    Torch gets one thread unless OMP_NUM_THREADS says otherwise: the cpu preset's small
+    batches gain little from a second thread, and on a busy 2-core machine two spinning
+    threads made training steps 30x slower.
+    """
+    print("$ " + " ".join(command), flush=True)
+    environment = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    with log.open("w") as handle:
+        process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment
+        )
+        assert process.stdout is not None
+        for line in process.stdout:
+            handle.write(line)
+            if any(key in line for key in ("step:", "loss", "pc_success", "Error", "error", "%|")):
+                print("  " + line.rstrip()[-160:], flush=True)
+        if process.wait() != 0:
+            raise RuntimeError(f"{command[0]} failed (exit {process.returncode}); see {log}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="kadp-quickstart", description=__doc__)
+    parser.add_argument("--task", default="PickCube-v0")
+    parser.add_argument("--episodes", type=int, default=20, help="expert demonstrations")
+    parser.add_argument("--num-points", type=int, default=256)
+    parser.add_argument("--steps", type=int, default=2000, help="training steps")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--output", type=Path, default=Path("outputs/quickstart"))
+    parser.add_argument("--overwrite-training", action="store_true", help="replace an earlier training run")
+    args = parser.parse_args(argv)
+
+    import gym_kadp
+
+    if args.task not in gym_kadp.TASKS:
+        parser.error(f"unknown task {args.task!r}; known: {sorted(gym_kadp.TASKS)}")
+    train_dir = args.output / "train"
+    if train_dir.exists() and not args.overwrite_training:
+        parser.error(f"{train_dir} exists; pass --overwrite-training or another --output")
+    args.output.mkdir(parents=True, exist_ok=True)
+    bin_dir = Path(sys.executable).parent
+    started = time.perf_counter()
+
+    from lerobot_kadp.recording import record
+
+    dataset_root = args.output / "data"
+    repo_id = f"local/quickstart_{args.task.lower().replace('-', '_')}"
+    print(f"[1/3] recording {args.episodes} expert demonstrations of {args.task}", flush=True)
+    summary = record(
+        task=args.task, episodes=args.episodes, root=dataset_root, repo_id=repo_id,
+        num_points=args.num_points, resume=dataset_root.exists(),
+    )
+    print("  " + json.dumps(summary), flush=True)
+
+    if train_dir.exists():
+        import shutil
+
+        shutil.rmtree(train_dir)
+    print(f"[2/3] training KADP (cpu preset) for {args.steps} steps", flush=True)
+    env_flags = [f"--env.type=kadp", f"--env.task={args.task}", f"--env.num_points={args.num_points}"]
+    _run(
+        [
+            str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
+            "--policy.push_to_hub=false", f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}",
+            *env_flags, f"--steps={args.steps}", f"--batch_size={args.batch_size}", "--env_eval_freq=0",
+            f"--save_freq={args.steps}", "--log_freq=100", "--num_workers=0", f"--output_dir={train_dir}",
+        ],
+        args.output / "train.log",
+    )
+
+    print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
+    eval_dir = args.output / "eval"
+    _run(
+        [
+            str(bin_dir / "lerobot-eval"), f"--policy.path={train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+            *env_flags, f"--eval.n_episodes={args.eval_episodes}", "--eval.batch_size=1", "--policy.device=cpu",
+            f"--output_dir={eval_dir}",
+        ],
+        args.output / "eval.log",
+    )
+    info = json.loads((eval_dir / "eval_info.json").read_text())
+    success = info.get("overall", info).get("pc_success")
+    videos = sorted(eval_dir.rglob("*.mp4"))
+    result = {
+        "task": args.task,
+        "success_rate_percent": success,
+        "eval_episodes": args.eval_episodes,
+        "video": str(videos[0]) if videos else None,
+        "minutes": round((time.perf_counter() - started) / 60, 1),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
