@@ -55,11 +55,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-bench", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--output", type=Path, default=None, help="also write the JSON figures to this file")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (1 by default: on a shared 2-core machine a second spinning "
+                             "thread can make batched torch work an order of magnitude slower)")
     subparsers = parser.add_subparsers(dest="benchmark", required=True)
     _add_kinematics_parser(subparsers)
     _add_env_parser(subparsers)
     _add_experts_parser(subparsers)
     args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
 
     if args.benchmark == "kinematics":
         if args.nodes not in known_node_sets(args.robot):
