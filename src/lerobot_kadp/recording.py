@@ -136,7 +136,7 @@ def record(
     bar = tqdm(total=episodes, initial=min(kept, episodes), desc=f"{task} demos", unit="ep", disable=not progress)
     try:
         while kept < episodes and session_attempts < limit:
-            record_ = run_episode(env, expert, seed=seed)
+            record_ = run_episode(env, expert, seed=seed, finish_plan=True)
             seed += 1
             attempts += 1
             session_attempts += 1

@@ -33,6 +33,11 @@ class ScriptedExpert:
         self._actions = np.column_stack([joints, gripper]).astype(np.float32)
         self._step = 0
 
+    @property
+    def remaining_steps(self) -> int:
+        """Planned actions not yet returned."""
+        return max(0, len(self._actions) - self._step)
+
     def act(self, observation: dict) -> np.ndarray:
         action = self._actions[min(self._step, len(self._actions) - 1)]
         self._step += 1
@@ -68,9 +73,19 @@ class EpisodeRecord:
 
 
 def run_episode(
-    env, expert: ScriptedExpert, seed: int, on_step: Callable[[dict, np.ndarray], None] | None = None
+    env,
+    expert: ScriptedExpert,
+    seed: int,
+    on_step: Callable[[dict, np.ndarray], None] | None = None,
+    finish_plan: bool = False,
 ) -> EpisodeRecord:
-    """Run one episode to success or the step limit; observations precede their actions."""
+    """Run one episode to success or the step limit; observations precede their actions.
+
+    With ``finish_plan``, an episode that succeeds goes on until the expert's plan ends
+    (or the step limit): recorded demonstrations then show what follows success (the
+    cube lifted well clear of the threshold, the hand retracting), instead of teaching a
+    policy to stop right at the edge of the success criterion.
+    """
     observation, info = env.reset(seed=seed)
     expert.reset(env)
     observations, actions, infos = [], [], []
@@ -83,7 +98,7 @@ def run_episode(
             on_step(observation, action)
         observation, _, terminated, truncated, info = env.step(action)
         infos.append(info)
-        success = bool(info["is_success"])
-        if terminated or truncated:
+        success = success or bool(info["is_success"])
+        if truncated or (terminated and not finish_plan) or (success and expert.remaining_steps == 0):
             break
     return EpisodeRecord(observations, actions, success, infos)
