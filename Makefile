@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml scripts/bootstrap.sh
 setup: $(STAMP)
 
 quickstart: $(STAMP)
-	$(VENV)/bin/kadp-bench kinematics
+	$(VENV)/bin/kadp-quickstart --overwrite-training
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
