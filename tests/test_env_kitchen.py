@@ -8,8 +8,12 @@ import pytest
 
 import gym_kadp  # noqa: F401  (registers the tasks)
 from gym_kadp.experts.base import run_episode
-from gym_kadp.experts.kitchen import KitchenSlideCabinetExpert
-from gym_kadp.tasks.kitchen import KitchenMicrowaveEnv, KitchenSlideCabinetEnv
+from gym_kadp.experts.kitchen import (
+    KitchenHingeCabinetExpert,
+    KitchenMicrowaveExpert,
+    KitchenSlideCabinetExpert,
+)
+from gym_kadp.tasks.kitchen import KitchenHingeCabinetEnv, KitchenMicrowaveEnv, KitchenSlideCabinetEnv
 
 SMALL = {"num_points": 128, "pointcloud_resolution": (24, 24)}
 
@@ -130,3 +134,32 @@ def test_slide_cabinet_expert_succeeds(slide):
         record = run_episode(slide, expert, seed)
         assert record.success, f"seed {seed}: slide cabinet at {record.infos[-1]['task_state']}"
         assert len(record.actions) < 200
+
+
+@pytest.mark.parametrize(
+    "env_class, expert_class",
+    [(KitchenMicrowaveEnv, KitchenMicrowaveExpert), (KitchenHingeCabinetEnv, KitchenHingeCabinetExpert)],
+    ids=["microwave", "hinge_cabinet"],
+)
+def test_hinged_door_experts_succeed(env_class, expert_class):
+    """The gripper holds the bar turned towards the hinge, so the pull presses it into a pad."""
+    env = env_class(**SMALL)
+    expert = expert_class()
+    record = run_episode(env, expert, seed=5)
+    assert record.success, f"{env_class.__name__}: door at {record.infos[-1]['task_state']}"
+    assert len(record.actions) < 200
+    assert record.infos[-1]["arm_scene_contact_steps"] == 0
+    env.close()
+
+
+def test_kitchen_expert_reuses_its_opening_plan(slide):
+    """The scene is fixed, so the plan from the pre-grasp on is shared between seeds."""
+    expert = KitchenSlideCabinetExpert()
+    slide.reset(seed=11)
+    expert.reset(slide)
+    first, start_first = expert.opening_plan(slide), expert._actions[0, :7].copy()
+    slide.reset(seed=12)
+    expert.reset(slide)
+    assert expert.opening_plan(slide) is first
+    assert not np.allclose(expert._actions[0, :7], start_first)  # each episode starts from its own joints
+    np.testing.assert_allclose(expert._actions[-1, :7], first.path[-1])

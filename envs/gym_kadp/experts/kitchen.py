@@ -2,18 +2,32 @@
 
 The kitchen's Panda is built from the same MJCF as our kinematic model, so our
 :class:`ArmPlanner` plans for it once every target is expressed in the robot's base
-frame (the env gives handle poses and joint axes in that frame). The gripper approaches
-the handle bar square to the door with its fingers horizontal, closes on it, and then
-follows the handle's own path: an arc about the hinge axis (the gripper turning with the
-door, so the grasp does not wrench it) or a straight line along the slide.
+frame (the env gives handle poses and joint axes in that frame). The gripper closes its
+fingers around the handle bar and then follows the handle's own path: an arc about the
+hinge axis or a straight line along the slide.
+
+Hinged doors are not pulled along the gripper's axis: there only the fingers' friction
+would hold the bar, and it slips out. The gripper is instead turned about the vertical
+bar towards the hinge (``yaw_offsets``), so that the pull along the door's arc presses
+the bar into the outer finger pad. The approach then comes in along that turned axis,
+beside the door rather than into it, with the arm held in the grasp's posture.
+
+Every candidate grasp (roll, pitch, yaw offset, arm posture) is planned through the
+whole opening path and checked against the kitchen's own collision geometry (the door
+set to where the plan has moved it); the one that stays reachable and collision-free
+with the least joint travel is executed. The kitchen's scene is fixed and each seed only
+perturbs the arm's start, so everything from the pre-grasp on is planned once per scene
+from FrankaKitchen's nominal start and cached; an episode only adds the joint move from
+its own start to the pre-grasp.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import mink
+import mujoco
 import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
@@ -24,6 +38,13 @@ from gym_kadp.experts.planner import ArmPlanner
 SITE_BEFORE_BAR = 0.03
 PREGRASP_DISTANCE = 0.12
 APPROACH_SECONDS = 1.5
+OPEN_FINGER = 0.04
+"""Finger joint (m) while approaching: fully open."""
+CLOSED_FINGER = 0.021
+"""Finger joint (m) closed on a handle bar (bars are ~2 cm in radius)."""
+ALLOWED_PENETRATION = 3e-3
+"""Deepest robot-scene penetration (m) a candidate may have anywhere along its plan."""
+DEFAULT_ORIENTATION_COST = 0.3
 
 
 class KitchenArmPlanner(ArmPlanner):
@@ -37,6 +58,78 @@ class KitchenArmPlanner(ArmPlanner):
         limit.lower = np.maximum(limit.lower, self.robot.lower)
         limit.upper = np.minimum(limit.upper, self.robot.upper)
         self.limits = [limit]
+
+    def solve_pose(
+        self,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        q_seed: np.ndarray,
+        posture: np.ndarray | None = None,
+        iterations: int = 300,
+        tolerance: float = 5e-4,
+        orientation_cost: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """As :meth:`ArmPlanner.solve_pose`; ``orientation_cost`` (3,) weighs rotation errors
+        about the gripper's own axes, a zero leaving that rotation free."""
+        if orientation_cost is None:
+            return super().solve_pose(position, rotation, q_seed, posture, iterations, tolerance)
+        cost = np.asarray(orientation_cost, dtype=float)
+        self.ee_task.set_orientation_cost(cost)
+        try:
+            configuration = self.configuration
+            configuration.update(np.clip(q_seed, self.robot.lower, self.robot.upper))
+            target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), np.asarray(position))
+            self.ee_task.set_target(target)
+            self.posture_task.set_target(np.asarray(q_seed if posture is None else posture, dtype=float))
+            tasks, held = [self.ee_task, self.posture_task], cost > 0
+            for _ in range(iterations):
+                error = self.ee_task.compute_error(configuration)
+                if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:][held]) < 10 * tolerance:
+                    break
+                velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.limits)
+                configuration.integrate_inplace(0.5 * velocity, 1.0)
+            return np.clip(configuration.q, self.robot.lower, self.robot.upper)
+        finally:
+            self.ee_task.set_orientation_cost(DEFAULT_ORIENTATION_COST)
+
+
+class SceneCollisionChecker:
+    """Robot-scene penetration of planned configurations, on a scratch copy of the kitchen.
+
+    Contacts between the fingers and the grasped bar are ignored while the gripper is
+    closed (it is meant to hold it); every other contact of the robot with the kitchen
+    counts, the manipulated door included.
+    """
+
+    def __init__(self, env, joint: str, bar_site: str) -> None:
+        self.env, self.model = env, env.model
+        self.data = mujoco.MjData(self.model)
+        self.qpos = env.data.qpos.copy()
+        self.joint_address = int(self.model.jnt_qposadr[self.model.joint(joint).id])
+        bar_position = env.data.site_xpos[self.model.site(bar_site).id]
+        solid = [g for g in range(self.model.ngeom) if self.model.geom_contype[g] | self.model.geom_conaffinity[g]]
+        self.bar_geom = min(solid, key=lambda g: np.linalg.norm(env.data.geom_xpos[g] - bar_position))
+
+    def penetration(self, q: np.ndarray, joint_value: float, finger: float) -> float:
+        """Deepest penetration (m) with the arm at ``q``, the door at ``joint_value``."""
+        model, data, env = self.model, self.data, self.env
+        data.qpos[:] = self.qpos
+        data.qpos[:7] = q
+        data.qpos[7:9] = finger
+        data.qpos[self.joint_address] = joint_value
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        holding = finger < OPEN_FINGER
+        worst = 0.0
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = contact.geom1, contact.geom2
+            if env.robot_geom[g1] == env.robot_geom[g2]:
+                continue
+            robot, other = (g1, g2) if env.robot_geom[g1] else (g2, g1)
+            if holding and other == self.bar_geom and not env.arm_geom[robot]:
+                continue
+            worst = max(worst, -float(contact.dist))
+        return worst
 
 
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -53,8 +146,9 @@ def approach_rotation(
 
     ``pitch`` tilts the gripper's axis down (rad) about the horizontal finger axis, so the
     wrist rides above a low handle; ``roll`` = pi holds the bar the other way up;
-    ``yaw_offset`` turns the gripper about the vertical bar, so that pulling the door
-    presses the bar onto a finger pad instead of relying on friction alone.
+    ``yaw_offset`` turns the gripper about the vertical bar (counter-clockwise seen from
+    above), so that pulling the door presses the bar onto a finger pad instead of relying
+    on friction alone.
     """
     into_door = door_rotation[:, 1]
     yaw = float(np.arctan2(into_door[1], into_door[0])) + yaw_offset
@@ -86,26 +180,31 @@ class GraspCandidate:
     grasp: np.ndarray
     path: np.ndarray
     worst_error: float
+    approach: np.ndarray | None = None
+    penetration: float = 0.0
 
     @property
     def travel(self) -> float:
         """Total joint motion along the path (rad): less means no arm swing through null space."""
         return float(np.abs(np.diff(self.path, axis=0)).sum())
 
-    def key(self) -> tuple[bool, float]:
-        """Reaching the whole path first; then the smaller miss, or the less joint travel."""
+    def key(self) -> tuple[bool, bool, float]:
+        """Reaching the whole path first, then without collision; then the smaller miss,
+        the shallower penetration, or the less joint travel."""
         missed = self.worst_error > REACHED
-        return missed, self.worst_error if missed else self.travel
+        colliding = self.penetration > ALLOWED_PENETRATION
+        if missed:
+            return True, colliding, self.worst_error
+        return False, colliding, self.penetration if colliding else self.travel
 
 
 class KitchenExpert(ScriptedExpert):
     """Grasp ``handle_site`` and move it along ``joint`` until it reaches ``open_to``.
 
-    Subclasses set the handle, the joint, how far to open (FrankaKitchen's goal plus a
-    margin: the episode ends as soon as FrankaKitchen counts the task complete), how
-    long the opening motion takes and the gripper pitches worth trying for this handle.
-    Every (roll, pitch) candidate is planned through the whole opening path and the one
-    that stays reachable, with the most room to the joint limits, is executed.
+    Subclasses set the handle, the joint, how far to open (past FrankaKitchen's
+    completion threshold: the episode ends as soon as FrankaKitchen counts the task
+    complete), how long the opening motion takes and the gripper pitches and yaw offsets
+    worth trying for this handle (yaw offsets turn the fingertips towards the hinge).
     """
 
     handle_site: str = ""
@@ -114,6 +213,11 @@ class KitchenExpert(ScriptedExpert):
     open_seconds: float = 4.0
     pitches: tuple[float, ...] = (0.0,)
     yaw_offsets: tuple[float, ...] = (0.0,)
+    orientation_cost: tuple[float, float, float] | None = None
+    """Per-axis orientation cost along the opening path (None: the planner's default)."""
+
+    _plans: ClassVar[dict[tuple, GraspCandidate]] = {}
+    """Opening plans per scene: the kitchen is fixed, only the arm's start varies."""
 
     def __init__(self, planner: ArmPlanner | None = None) -> None:
         """``planner`` defaults to one held inside the env's joint limits, built at the first reset."""
@@ -136,25 +240,63 @@ class KitchenExpert(ScriptedExpert):
     def joint_value(self, env) -> float:
         return float(env.data.qpos[env.model.jnt_qposadr[env.model.joint(self.joint).id]])
 
+    def hinge_sign(self, env) -> float:
+        """+1 if a positive yaw offset turns the fingertips towards the hinge (or for a slide)."""
+        return 1.0
+
     def plan(self, env) -> tuple[np.ndarray, np.ndarray]:
         planner, plan = self.planner, Segment()
-        home = env.joint_positions
-        handle, door_rotation = env.site_pose(self.handle_site)
-        candidates = [
-            self._candidate(env, approach_rotation(door_rotation, roll, pitch, yaw), posture, SELECTION_WAYPOINTS)
-            for roll in (0.0, np.pi) for pitch in self.pitches for yaw in self.yaw_offsets
-            for posture in (home, facing_posture(handle))
-        ]
-        best = min(candidates, key=GraspCandidate.key)
-        best = self._candidate(env, best.rotation, best.path[0], self._opening_steps(best))
-        approach = self._approach(best)
-        q = plan.add(planner.joint_move(home, approach[0], minimum_seconds=2.0), GRIPPER_OPEN_COMMAND)
-        q = plan.add(approach[1:], GRIPPER_OPEN_COMMAND)
+        best = self.opening_plan(env)
+        to_pregrasp = planner.joint_move(env.joint_positions, best.approach[0], minimum_seconds=2.0)
+        q = plan.add(to_pregrasp, GRIPPER_OPEN_COMMAND)
+        q = plan.add(best.approach[1:], GRIPPER_OPEN_COMMAND)
         q = plan.hold(q, 3, GRIPPER_OPEN_COMMAND)
         q = plan.hold(q, 6, GRIPPER_CLOSE_COMMAND)
         q = plan.add(best.path[1:], GRIPPER_CLOSE_COMMAND)
         plan.hold(q, 10, GRIPPER_CLOSE_COMMAND)
         return plan.arrays()
+
+    def opening_plan(self, env) -> GraspCandidate:
+        """The approach and opening path for this scene, planned once and then cached."""
+        handle, door_rotation = env.site_pose(self.handle_site)
+        key = (
+            type(self).__name__, self.open_to, self.open_seconds, self.pitches, self.yaw_offsets,
+            tuple(np.round(handle, 4)), round(self.joint_value(env), 4),
+            tuple(np.round(self.planner.robot.lower, 4)), tuple(np.round(self.planner.robot.upper, 4)),
+        )
+        if key not in self._plans:
+            self._plans[key] = self._search(env, handle, door_rotation)
+        return self._plans[key]
+
+    def _search(self, env, handle: np.ndarray, door_rotation: np.ndarray) -> GraspCandidate:
+        # Postures from FrankaKitchen's nominal start (not this episode's perturbed one), so
+        # that the cached plan does not depend on the seed that built it.
+        nominal = np.clip(env.kitchen.robot_env.init_qpos[:7], self.planner.robot.lower, self.planner.robot.upper)
+        checker = SceneCollisionChecker(env, self.joint, self.handle_site)
+        sign = self.hinge_sign(env)
+        candidates = []
+        for roll in (0.0, np.pi):
+            for pitch in self.pitches:
+                for yaw in self.yaw_offsets:
+                    rotation = approach_rotation(door_rotation, roll, pitch, sign * yaw)
+                    for posture in (nominal, facing_posture(handle)):
+                        candidates.append(self._checked(env, rotation, posture, SELECTION_WAYPOINTS, checker))
+        best = min(candidates, key=GraspCandidate.key)
+        return self._checked(env, best.rotation, best.path[0], self._opening_steps(best), checker)
+
+    def _checked(self, env, rotation: np.ndarray, posture: np.ndarray, steps: int, checker) -> GraspCandidate:
+        """A candidate with its approach, scored by its deepest penetration into the scene."""
+        candidate = self._candidate(env, rotation, posture, steps)
+        candidate.approach = self._approach(candidate)
+        start = self.joint_value(env)
+        fractions = np.concatenate([[0.0], minimum_jerk_fractions(len(candidate.path) - 1)])
+        depths = [checker.penetration(q, start, OPEN_FINGER) for q in candidate.approach]
+        depths += [
+            checker.penetration(q, start + f * (self.open_to - start), CLOSED_FINGER)
+            for q, f in zip(candidate.path, fractions)
+        ]
+        candidate.penetration = float(max(depths))
+        return candidate
 
     def _approach(self, candidate: GraspCandidate) -> np.ndarray:
         """Joints moving the open gripper straight onto the bar, ending at the path's start.
@@ -187,8 +329,9 @@ class KitchenExpert(ScriptedExpert):
         grasp = handle - SITE_BEFORE_BAR * rotation[:, 2]
         q = planner.solve_pose(grasp, rotation, posture, posture=posture)
         path, errors = [q], [np.linalg.norm(planner.gripper_position(q) - grasp)]
+        extra = {} if self.orientation_cost is None else {"orientation_cost": np.asarray(self.orientation_cost)}
         for position, pose_rotation in self.handle_path(env, grasp, rotation, minimum_jerk_fractions(steps)):
-            q = planner.solve_pose(position, pose_rotation, q, posture=path[0], iterations=60)
+            q = planner.solve_pose(position, pose_rotation, q, posture=path[0], iterations=60, **extra)
             path.append(q)
             errors.append(np.linalg.norm(planner.gripper_position(q) - position))
         return GraspCandidate(rotation, grasp, np.asarray(path), float(max(errors)))
@@ -206,7 +349,16 @@ def facing_posture(target: np.ndarray) -> np.ndarray:
 
 
 class HingeDoorExpert(KitchenExpert):
-    """Carries the handle along the arc about the door's hinge, turning the gripper with it."""
+    """Carries the handle along the arc about the door's hinge, turning the gripper with it
+    (``turn_fraction`` of the door's turn)."""
+
+    turn_fraction: float = 1.0
+
+    def hinge_sign(self, env) -> float:
+        handle, door_rotation = env.site_pose(self.handle_site)
+        anchor, _ = env.joint_axis(self.joint)
+        towards = approach_rotation(door_rotation, yaw_offset=np.pi / 2)[:, 2]
+        return 1.0 if float(np.dot(towards, anchor - handle)) > 0 else -1.0
 
     def handle_path(
         self, env, grasp: np.ndarray, rotation: np.ndarray, fractions: np.ndarray
@@ -215,8 +367,9 @@ class HingeDoorExpert(KitchenExpert):
         start = self.joint_value(env)
         path = []
         for fraction in fractions:
-            turn = rotation_about(axis, fraction * (self.open_to - start))
-            path.append((anchor + turn @ (grasp - anchor), turn @ rotation))
+            angle = fraction * (self.open_to - start)
+            turn = rotation_about(axis, angle)
+            path.append((anchor + turn @ (grasp - anchor), rotation_about(axis, self.turn_fraction * angle) @ rotation))
         return path
 
 
@@ -234,14 +387,23 @@ class SlideDoorExpert(KitchenExpert):
 class KitchenMicrowaveExpert(HingeDoorExpert):
     handle_site = "microhandle_site"
     joint = "microwave"
-    open_to = -0.75  # FrankaKitchen's goal; complete once past -0.45
-    pitches = (1.0, 1.1)  # the handle is level with the robot's base: reach it from above
+    open_to = -0.55  # complete once past -0.45 (goal -0.75); the arm cannot follow much further
+    pitches = (0.6,)  # the handle is level with the robot's base: reach it from above
+    yaw_offsets = (np.radians(60), np.radians(45))
 
 
 class KitchenHingeCabinetExpert(HingeDoorExpert):
     handle_site = "hinge_site2"
     joint = "right_hinge_cabinet"
-    open_to = 1.4  # goal 1.45; complete once past 1.15
+    open_to = 1.25  # complete once past 1.15 (goal 1.45)
+    pitches = (-0.5, 0.0)  # the handle is 0.8 m above the base: reach it from below
+    yaw_offsets = (np.radians(20), np.radians(30))
+    # The door turns 66 deg: the gripper keeps its heading (the bar turns between the
+    # pads), so the pull swings from 20 deg to ~85 deg off the fingers' axis, ever more
+    # into a pad; its pitch is left free (turning about the closing axis keeps the bar
+    # between the pads), which keeps the whole arc within the arm's reach.
+    turn_fraction = 0.0
+    orientation_cost = (DEFAULT_ORIENTATION_COST, 0.0, DEFAULT_ORIENTATION_COST)
 
 
 class KitchenSlideCabinetExpert(SlideDoorExpert):
