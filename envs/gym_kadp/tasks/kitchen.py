@@ -34,11 +34,11 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import OBS_ELEMENT_INDICES, KitchenEnv
 
-from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES, OBS_TYPES
+from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
 from gym_kadp.control import JointTargetController
+from gym_kadp.interface import OBS_TYPES, ContactMonitor, action_space, observation_space
 from gym_kadp.pointcloud import RayCastPointCloud, downsample
 from gym_kadp.scene import CameraSpec, look_at_quat
 from lerobot_kadp.kinematics.registry import get_description
@@ -214,24 +214,12 @@ class KitchenTaskEnv(gym.Env):
         self.controller = JointTargetController(
             self.joint_lower, self.joint_upper, self.velocity_limits, CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED
         )
-        self.action_space = spaces.Box(
-            low=np.append(self.joint_lower, 0.0).astype(np.float32),
-            high=np.append(self.joint_upper, 1.0).astype(np.float32),
-            dtype=np.float32,
+        self.action_space = action_space(self.joint_lower, self.joint_upper)
+        self.observation_space = observation_space(
+            NUM_ARM_JOINTS, num_points, obs_type, self.pixel_cameras, image_size
         )
-        observation = {
-            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(NUM_ARM_JOINTS + 1,), dtype=np.float32),
-            "pointcloud": spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32),
-        }
-        if obs_type == "pointcloud_pixels":
-            w, h = image_size
-            observation["pixels"] = spaces.Dict(
-                {name: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for name in self.pixel_cameras}
-            )
-        self.observation_space = spaces.Dict(observation)
         self.home = self.data.qpos[:NUM_ARM_JOINTS].copy()
         self._steps = 0
-        self._contact_steps = {"arm": 0, "robot_scene": 0}
 
     # ------------------------------------------------------------------ set-up
     def _index_robot(self) -> None:
@@ -253,19 +241,9 @@ class KitchenTaskEnv(gym.Env):
         base = model.body(ROBOT_BASE_BODY).id
         self.base_position = self.data.xpos[base].copy()
         self.base_rotation = self.data.xmat[base].reshape(3, 3).copy()
-        robot_bodies = {b for b in range(model.nbody) if self._descends_from(b, base)}
-        hand_bodies = {model.body(name).id for name in HAND_BODIES}
-        self.robot_geom = np.isin(model.geom_bodyid, list(robot_bodies))
-        self.arm_geom = np.isin(model.geom_bodyid, list(robot_bodies - hand_bodies))
-        manipulated = [model.body(name).id for name in self.manipulated_bodies]
-        self.manipulated_geom = np.isin(model.geom_bodyid, manipulated)
-
-    def _descends_from(self, body: int, ancestor: int) -> bool:
-        while body > 0:
-            if body == ancestor:
-                return True
-            body = int(self.model.body_parentid[body])
-        return False
+        self.contacts = ContactMonitor(model, ROBOT_BASE_BODY, HAND_BODIES, self.manipulated_bodies)
+        self.robot_geom = self.contacts.robot_geom
+        self.arm_geom = self.contacts.arm_geom
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -280,7 +258,7 @@ class KitchenTaskEnv(gym.Env):
         self.home = start.copy()
         self.controller.reset(start)
         self._steps = 0
-        self._contact_steps = {"arm": 0, "robot_scene": 0}
+        self.contacts.reset()
         return self._observation(), self._info(success=False)
 
     def step(self, action: np.ndarray):
@@ -376,30 +354,10 @@ class KitchenTaskEnv(gym.Env):
     # ------------------------------------------------------------------ contacts
     def contact_counts(self) -> dict[str, int]:
         """Contacts now between the arm (no hand) / the whole robot and the kitchen."""
-        arm = robot_scene = 0
-        for contact in self.data.contact[: self.data.ncon]:
-            g1, g2 = contact.geom1, contact.geom2
-            if self.robot_geom[g1] == self.robot_geom[g2]:
-                continue
-            other, robot = (g2, g1) if self.robot_geom[g1] else (g1, g2)
-            if self.manipulated_geom[other]:
-                continue
-            robot_scene += 1
-            arm += int(self.arm_geom[robot])
-        return {"arm": arm, "robot_scene": robot_scene}
+        return self.contacts.counts(self.data)
 
     def _info(self, success: bool) -> dict[str, Any]:
-        counts = self.contact_counts()
-        for key, value in counts.items():
-            self._contact_steps[key] += int(value > 0)
-        return {
-            "is_success": bool(success),
-            "task_state": self.task_state,
-            "arm_scene_contacts": counts["arm"],
-            "robot_scene_contacts": counts["robot_scene"],
-            "arm_scene_contact_steps": self._contact_steps["arm"],
-            "robot_scene_contact_steps": self._contact_steps["robot_scene"],
-        }
+        return {"is_success": bool(success), "task_state": self.task_state, **self.contacts.info(self.data)}
 
     @property
     def task_state(self) -> np.ndarray:
