@@ -78,6 +78,8 @@ class PandaTaskEnv(gym.Env):
         self._index_robot()
 
         groups = (TASK_GROUP, ROBOT_VISUAL_GROUP) if include_robot else (TASK_GROUP,)
+        self.pointcloud_cameras = tuple(pointcloud_cameras)
+        self.pointcloud_resolution = tuple(pointcloud_resolution)
         width, height = pointcloud_resolution
         self.pointcloud_sensor = RayCastPointCloud(
             self.model, tuple(pointcloud_cameras), width, height, num_points, groups
@@ -169,6 +171,11 @@ class PandaTaskEnv(gym.Env):
             self._renderer = None
 
     # ------------------------------------------------------------------ observation
+    @property
+    def physics_substeps(self) -> int:
+        """MuJoCo steps per control step (what ``kadp-bench env`` times as bare physics)."""
+        return self._substeps
+
     @property
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self.arm_qpos].copy()

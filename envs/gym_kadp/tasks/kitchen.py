@@ -46,7 +46,10 @@ from lerobot_kadp.kinematics.registry import get_description
 ROBOT_BASE_BODY = "panda0_link0"
 NUM_ARM_JOINTS = 7
 NUM_FINGERS = 2
-KITCHEN_VISUAL_GROUP = 1  # FrankaKitchen's kitchen meshes; its robot meshes and floor are group 0
+KITCHEN_COLLISION_GROUP = 4
+"""FrankaKitchen's kitchen collision geoms: boxes, capsules and cylinders only. Rays cast
+against them cost a tenth of rays cast against its detailed visual meshes (group 1), which
+kept the control rate under 20 steps/s; its robot meshes and floor are group 0."""
 ROBOT_VISUAL_GROUP = 0
 FLOOR_GEOM = "floor"
 SPEED_MARGIN = 0.9
@@ -200,7 +203,9 @@ class KitchenTaskEnv(gym.Env):
         self.kitchen.reset(seed=0)
         self._index_robot()
 
-        groups = (KITCHEN_VISUAL_GROUP, ROBOT_VISUAL_GROUP) if include_robot else (KITCHEN_VISUAL_GROUP,)
+        groups = (KITCHEN_COLLISION_GROUP, ROBOT_VISUAL_GROUP) if include_robot else (KITCHEN_COLLISION_GROUP,)
+        self.pointcloud_cameras = tuple(pointcloud_cameras)
+        self.pointcloud_resolution = tuple(pointcloud_resolution)
         width, height = pointcloud_resolution
         self.pointcloud_sensor = PosedRayCastPointCloud(
             self.model, tuple(self.cameras[name] for name in pointcloud_cameras),
@@ -297,6 +302,11 @@ class KitchenTaskEnv(gym.Env):
         self.kitchen.close()
 
     # ------------------------------------------------------------------ state
+    @property
+    def physics_substeps(self) -> int:
+        """MuJoCo steps per control step (what ``kadp-bench env`` times as bare physics)."""
+        return int(self.robot.frame_skip)
+
     @property
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[:NUM_ARM_JOINTS].copy()

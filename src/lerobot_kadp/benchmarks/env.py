@@ -37,10 +37,9 @@ def benchmark_task(task: str, steps: int, env_kwargs: dict) -> dict:
         control.append(time.perf_counter() - start)
     env.reset(seed=0)
     model, data = unwrapped.model, unwrapped.data
-    substeps = unwrapped._substeps
+    substeps = unwrapped.physics_substeps
     physics = []
-    for action in actions:
-        data.ctrl[unwrapped.arm_actuators] = action[:7]
+    for _ in actions:
         start = time.perf_counter()
         mujoco.mj_step(model, data, nstep=substeps)
         physics.append(time.perf_counter() - start)
@@ -50,10 +49,13 @@ def benchmark_task(task: str, steps: int, env_kwargs: dict) -> dict:
         unwrapped.pointcloud_sensor(data)
         observe.append(time.perf_counter() - start)
     env.close()
+    cameras, resolution = unwrapped.pointcloud_cameras, unwrapped.pointcloud_resolution
     control_rate = 1.0 / float(np.median(control))
     physics_rate = 1.0 / float(np.median(physics))
     return {
         "task": task,
+        "cameras": len(cameras),
+        "resolution": list(resolution),
         "control_steps_per_s": control_rate,
         "physics_only_steps_per_s": physics_rate,
         "ratio_control_vs_physics": control_rate / physics_rate,
@@ -79,14 +81,15 @@ def run_env_benchmark(tasks: list[str], steps: int, env_kwargs: dict) -> dict:
 def format_env_table(figures: dict) -> str:
     settings = figures["settings"]
     lines = [
-        f"kadp-bench env: {settings['num_points']} points from {len(settings['pointcloud_cameras'])} cameras at "
-        f"{settings['pointcloud_resolution'][0]}x{settings['pointcloud_resolution'][1]}, {figures['steps']} steps, "
-        "single-threaded MuJoCo",
-        f"  {'task':<24} {'control steps/s':>16} {'physics only':>13} {'ratio':>6} {'point cloud ms':>15}",
+        f"kadp-bench env: {settings['num_points']} points, {figures['steps']} steps, single-threaded MuJoCo",
+        f"  {'task':<24} {'depth cameras':>14} {'control steps/s':>16} {'physics only':>13} {'ratio':>6} "
+        f"{'point cloud ms':>15}",
     ]
     for row in figures["tasks"]:
+        cameras = f"{row['cameras']} x {row['resolution'][0]}x{row['resolution'][1]}"
         lines.append(
-            f"  {row['task']:<24} {row['control_steps_per_s']:>16.1f} {row['physics_only_steps_per_s']:>13.1f} "
+            f"  {row['task']:<24} {cameras:>14} {row['control_steps_per_s']:>16.1f} "
+            f"{row['physics_only_steps_per_s']:>13.1f} "
             f"{row['ratio_control_vs_physics']:>6.2f} {row['pointcloud']['median_ms']:>15.2f}"
             + ("" if row["meets_target"] else f"  below {figures['target_steps_per_s']:.0f}/s")
         )

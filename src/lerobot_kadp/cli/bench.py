@@ -27,9 +27,10 @@ def _add_env_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tasks", nargs="*", default=None, help="default: every registered task")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--num-points", type=int, default=1024)
-    parser.add_argument("--cameras", nargs="+", default=["front", "left", "right"],
-                        help="cameras every task has (the kitchen has no 'back')")
-    parser.add_argument("--resolution", type=int, nargs=2, default=[96, 96], metavar=("WIDTH", "HEIGHT"))
+    parser.add_argument("--cameras", nargs="+", default=None,
+                        help="depth cameras (default: each task's own: 5 on our tasks, 3 in the kitchen)")
+    parser.add_argument("--resolution", type=int, nargs=2, default=None, metavar=("WIDTH", "HEIGHT"),
+                        help="rays per camera (default: each task's own: 96x96 ours, 64x64 kitchen)")
 
 
 def _add_experts_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -87,11 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         from lerobot_kadp.benchmarks.env import format_env_table, run_env_benchmark
 
         tasks = _checked_tasks(parser, args.tasks)
-        env_kwargs = {
-            "num_points": args.num_points,
-            "pointcloud_cameras": tuple(args.cameras),
-            "pointcloud_resolution": tuple(args.resolution),
-        }
+        env_kwargs: dict = {"num_points": args.num_points}
+        if args.cameras is not None:
+            env_kwargs["pointcloud_cameras"] = tuple(args.cameras)
+        if args.resolution is not None:
+            env_kwargs["pointcloud_resolution"] = tuple(args.resolution)
         figures = run_env_benchmark(tasks, args.steps, env_kwargs)
         text = format_env_table(figures)
     elif args.benchmark == "experts":
