@@ -14,7 +14,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gym_kadp.control import JointTargetController
-from gym_kadp.interface import OBS_TYPES, ContactMonitor, action_space, observation_space
+from gym_kadp.interface import (
+    OBS_TYPES,
+    ContactMonitor,
+    action_space,
+    assemble_observation,
+    observation_space,
+)
 from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import (
     DEFAULT_CAMERAS,
@@ -186,13 +192,10 @@ class PandaTaskEnv(gym.Env):
         return float(np.sum(self.data.qpos[self.finger_qpos]))
 
     def _observation(self) -> dict[str, Any]:
-        observation = {
-            "agent_pos": np.append(self.joint_positions, self.gripper_opening).astype(np.float32),
-            "pointcloud": self.pointcloud_sensor(self.data),
-        }
-        if self.obs_type == "pointcloud_pixels":
-            observation["pixels"] = {name: self._render_camera(name) for name in self.pixel_cameras}
-        return observation
+        render = self._render_camera if self.obs_type == "pointcloud_pixels" else None
+        return assemble_observation(
+            self.joint_positions, self.gripper_opening, self.pointcloud_sensor(self.data), render, self.pixel_cameras
+        )
 
     def _render_camera(self, camera: str) -> np.ndarray:
         if self._renderer is None:

@@ -7,6 +7,9 @@ so they are built in one place.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import mujoco
 import numpy as np
 from gymnasium import spaces
@@ -39,6 +42,23 @@ def observation_space(
             {name: spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8) for name in pixel_cameras}
         )
     return spaces.Dict(observation)
+
+
+def assemble_observation(
+    joints: np.ndarray,
+    gripper_opening: float,
+    pointcloud: np.ndarray,
+    render: Callable[[str], np.ndarray] | None,
+    pixel_cameras: tuple[str, ...],
+) -> dict[str, Any]:
+    """The observation dict of :func:`observation_space`; ``render`` None means no pixels."""
+    observation: dict[str, Any] = {
+        "agent_pos": np.append(joints, gripper_opening).astype(np.float32),
+        "pointcloud": pointcloud,
+    }
+    if render is not None:
+        observation["pixels"] = {name: render(name) for name in pixel_cameras}
+    return observation
 
 
 def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:

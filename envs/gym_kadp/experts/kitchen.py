@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
-from gym_kadp.experts.planner import ArmPlanner
+from gym_kadp.experts.planner import DEFAULT_ORIENTATION_COST, ArmPlanner
 
 # The end_effector site sits about 3 cm short of the finger pads' centre along the
 # gripper's axis: holding it this far in front of the bar centres the pads on it.
@@ -44,7 +44,6 @@ CLOSED_FINGER = 0.021
 """Finger joint (m) closed on a handle bar (bars are ~2 cm in radius)."""
 ALLOWED_PENETRATION = 3e-3
 """Deepest robot-scene penetration (m) a candidate may have anywhere along its plan."""
-DEFAULT_ORIENTATION_COST = 0.3
 
 
 class KitchenArmPlanner(ArmPlanner):
@@ -58,39 +57,6 @@ class KitchenArmPlanner(ArmPlanner):
         limit.lower = np.maximum(limit.lower, self.robot.lower)
         limit.upper = np.minimum(limit.upper, self.robot.upper)
         self.limits = [limit]
-
-    def solve_pose(
-        self,
-        position: np.ndarray,
-        rotation: np.ndarray,
-        q_seed: np.ndarray,
-        posture: np.ndarray | None = None,
-        iterations: int = 300,
-        tolerance: float = 5e-4,
-        orientation_cost: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """As :meth:`ArmPlanner.solve_pose`; ``orientation_cost`` (3,) weighs rotation errors
-        about the gripper's own axes, a zero leaving that rotation free."""
-        if orientation_cost is None:
-            return super().solve_pose(position, rotation, q_seed, posture, iterations, tolerance)
-        cost = np.asarray(orientation_cost, dtype=float)
-        self.ee_task.set_orientation_cost(cost)
-        try:
-            configuration = self.configuration
-            configuration.update(np.clip(q_seed, self.robot.lower, self.robot.upper))
-            target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), np.asarray(position))
-            self.ee_task.set_target(target)
-            self.posture_task.set_target(np.asarray(q_seed if posture is None else posture, dtype=float))
-            tasks, held = [self.ee_task, self.posture_task], cost > 0
-            for _ in range(iterations):
-                error = self.ee_task.compute_error(configuration)
-                if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:][held]) < 10 * tolerance:
-                    break
-                velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.limits)
-                configuration.integrate_inplace(0.5 * velocity, 1.0)
-            return np.clip(configuration.q, self.robot.lower, self.robot.upper)
-        finally:
-            self.ee_task.set_orientation_cost(DEFAULT_ORIENTATION_COST)
 
 
 class SceneCollisionChecker:

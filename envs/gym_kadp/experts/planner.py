@@ -15,6 +15,7 @@ import numpy as np
 from lerobot_kadp.kinematics import load_robot
 
 END_EFFECTOR_SITE = "end_effector"
+DEFAULT_ORIENTATION_COST = 0.3
 
 
 def top_down_rotation(yaw: float) -> np.ndarray:
@@ -51,7 +52,7 @@ class ArmPlanner:
         self.model = model
         self.configuration = mink.Configuration(model)
         self.ee_task = mink.FrameTask(
-            END_EFFECTOR_SITE, "site", position_cost=1.0, orientation_cost=0.3, lm_damping=1e-3
+            END_EFFECTOR_SITE, "site", position_cost=1.0, orientation_cost=DEFAULT_ORIENTATION_COST, lm_damping=1e-3
         )
         self.posture_task = mink.PostureTask(model, cost=1e-3)
         self.limits = [mink.ConfigurationLimit(model)]
@@ -66,17 +67,26 @@ class ArmPlanner:
         posture: np.ndarray | None = None,
         iterations: int = 300,
         tolerance: float = 5e-4,
+        orientation_cost: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Joints placing the gripper at (position, rotation), near ``posture``."""
+        """Joints placing the gripper at (position, rotation), near ``posture``.
+
+        ``orientation_cost`` (3,) weighs rotation errors about the gripper's own axes for
+        this solve; a zero leaves that rotation free (e.g. about a handle bar held between
+        the fingers). None keeps the default weight on all three.
+        """
+        cost = np.full(3, DEFAULT_ORIENTATION_COST) if orientation_cost is None else np.asarray(orientation_cost, float)
+        held = cost > 0
         configuration = self.configuration
         configuration.update(np.clip(q_seed, self.robot.lower, self.robot.upper))
         target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), np.asarray(position))
+        self.ee_task.set_orientation_cost(cost)
         self.ee_task.set_target(target)
         self.posture_task.set_target(np.asarray(q_seed if posture is None else posture, dtype=float))
         tasks = [self.ee_task, self.posture_task]
         for _ in range(iterations):
             error = self.ee_task.compute_error(configuration)
-            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:]) < 10 * tolerance:
+            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:][held]) < 10 * tolerance:
                 break
             velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.limits)
             configuration.integrate_inplace(0.5 * velocity, 1.0)

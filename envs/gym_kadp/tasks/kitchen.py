@@ -38,7 +38,13 @@ from gymnasium_robotics.envs.franka_kitchen.kitchen_env import OBS_ELEMENT_INDIC
 
 from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
 from gym_kadp.control import JointTargetController
-from gym_kadp.interface import OBS_TYPES, ContactMonitor, action_space, observation_space
+from gym_kadp.interface import (
+    OBS_TYPES,
+    ContactMonitor,
+    action_space,
+    assemble_observation,
+    observation_space,
+)
 from gym_kadp.pointcloud import RayCastPointCloud, downsample
 from gym_kadp.scene import CameraSpec, look_at_quat
 from lerobot_kadp.kinematics.registry import get_description
@@ -333,13 +339,10 @@ class KitchenTaskEnv(gym.Env):
 
     # ------------------------------------------------------------------ observation
     def _observation(self) -> dict[str, Any]:
-        observation = {
-            "agent_pos": np.append(self.joint_positions, self.gripper_opening).astype(np.float32),
-            "pointcloud": self.pointcloud_sensor(self.data),
-        }
-        if self.obs_type == "pointcloud_pixels":
-            observation["pixels"] = {name: self._render_camera(name) for name in self.pixel_cameras}
-        return observation
+        render = self._render_camera if self.obs_type == "pointcloud_pixels" else None
+        return assemble_observation(
+            self.joint_positions, self.gripper_opening, self.pointcloud_sensor(self.data), render, self.pixel_cameras
+        )
 
     def _render_camera(self, name: str) -> np.ndarray:
         """A frame from a free camera placed at one of our (base-frame) camera poses."""
