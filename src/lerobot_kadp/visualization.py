@@ -42,14 +42,17 @@ def frustum_lines(position: np.ndarray, rotation: np.ndarray, fovy_degrees: floa
     return segments
 
 
-def scene_cameras() -> list[tuple[str, np.ndarray, np.ndarray, float]]:
-    """(name, position, rotation, fovy) of the gym_kadp scene cameras."""
+def scene_cameras(specs=None) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
+    """(name, position, rotation, fovy) of camera specs in the robot's base frame.
+
+    ``specs`` defaults to the gym_kadp scene's cameras; the kitchen tasks have their own.
+    """
     import mujoco
 
     from gym_kadp.scene import DEFAULT_CAMERAS, look_at_quat
 
     cameras = []
-    for camera in DEFAULT_CAMERAS:
+    for camera in specs or DEFAULT_CAMERAS:
         rotation = np.zeros(9)
         mujoco.mju_quat2Mat(rotation, look_at_quat(np.array(camera.position), np.array(camera.look_at)))
         cameras.append((camera.name, np.array(camera.position), rotation.reshape(3, 3), camera.fovy_degrees))

@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
                 parser.error(f"unknown task {args.task!r}; known: {sorted(gym_kadp.TASKS)}")
             env = gym.make(f"gym_kadp/{args.task}", include_robot=args.include_robot)
             observation, _ = env.reset(seed=args.seed)
+            kitchen_cameras = getattr(env.unwrapped, "cameras", None)
+            camera_specs = list(kitchen_cameras.values()) if isinstance(kitchen_cameras, dict) else None
             env.close()
             states, clouds = observation["agent_pos"][None], observation["pointcloud"][None]
             title = f"{args.task} seed {args.seed}"
@@ -66,9 +68,10 @@ def main(argv: list[str] | None = None) -> int:
                 parser.error(f"--frame must be in [0, {len(states)}) for episode {args.episode}")
             title = f"{args.repo_id} episode {args.episode} frame {args.frame}: {task}"
             index = args.frame
+            camera_specs = None
         if args.rerun is not None:
             print(log_episode_to_rerun(clouds, states, args.rerun))
-        path = render_png(clouds[index], states[index], args.output, cameras=scene_cameras(), title=title)
+        path = render_png(clouds[index], states[index], args.output, cameras=scene_cameras(camera_specs), title=title)
     except (ValueError, FileNotFoundError) as error:
         print(f"kadp-viz: error: {error}", file=sys.stderr)
         return 2
