@@ -290,6 +290,14 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     info = json.loads((eval_out / "eval_info.json").read_text())
     assert 0.0 <= info["overall"]["pc_success"] <= 100.0
 
+    # --resume=true continues the same run from its last checkpoint.
+    done = run(script("lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true",
+               "--steps=6", "--save_freq=6")
+    assert done.returncode == 0, done.stderr[-5000:]
+    resumed_log = done.stdout + done.stderr
+    assert "step:5" in resumed_log and "step:6" in resumed_log and "step:1 " not in resumed_log
+    assert (out / "checkpoints" / "000006" / "pretrained_model" / "model.safetensors").is_file()
+
     loaded = KADPPolicy.from_pretrained(checkpoint)
     again = KADPPolicy.from_pretrained(checkpoint)
     obs = observation(panda)
@@ -298,3 +306,56 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     first = loaded.predict_action_chunk(obs, noise=noise)
     assert_safe_actions(first, panda)
     torch.testing.assert_close(first, again.predict_action_chunk(obs, noise=noise), rtol=0, atol=0)
+
+
+def test_hub_upload_folder_holds_everything_from_pretrained_needs(tmp_path, monkeypatch, panda):
+    """What lerobot-train's --policy.push_to_hub=true uploads, captured offline, loads back."""
+    from fnmatch import fnmatch
+    from types import SimpleNamespace
+
+    from huggingface_hub import HfApi, RepoCard
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    hub = tmp_path / "hub"
+
+    def create_repo(self, repo_id, **kwargs):
+        return SimpleNamespace(repo_id=repo_id)
+
+    def upload_folder(self, repo_id, folder_path, allow_patterns=None, **kwargs):
+        for path in Path(folder_path).rglob("*"):
+            name = str(path.relative_to(folder_path))
+            if path.is_file() and (allow_patterns is None or any(fnmatch(name, p) for p in allow_patterns)):
+                target = hub / repo_id / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(path, target)
+        return SimpleNamespace(commit_url="offline", repo_url=SimpleNamespace(url=f"offline/{repo_id}"))
+
+    # Only the Hub's network endpoints are replaced: repo creation, upload, card validation.
+    monkeypatch.setattr(HfApi, "create_repo", create_repo)
+    monkeypatch.setattr(HfApi, "upload_folder", upload_folder)
+    monkeypatch.setattr(RepoCard, "validate", lambda self, repo_type=None: None)
+
+    torch.manual_seed(0)
+    config = KADPConfig(device="cpu", repo_id="someone/kadp_pick_cube", **features())
+    policy = KADPPolicy(config)
+    preprocessor, postprocessor = make_kadp_pre_post_processors(config)
+    train_config = TrainPipelineConfig(dataset=DatasetConfig(repo_id="local/kadp_demos"), policy=config)
+    policy.push_model_to_hub(train_config)
+    preprocessor.push_to_hub(config.repo_id)
+    postprocessor.push_to_hub(config.repo_id)
+
+    folder = hub / "someone" / "kadp_pick_cube"
+    names = {path.name for path in folder.iterdir()}
+    assert {"config.json", "model.safetensors", "README.md", "train_config.json"} <= names
+    assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= names
+    assert "kadp" in (folder / "README.md").read_text()
+
+    loaded = KADPPolicy.from_pretrained(folder)
+    obs = observation(panda)
+    noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(
+        loaded.predict_action_chunk(obs, noise=noise), policy.predict_action_chunk(obs, noise=noise), rtol=0, atol=0
+    )
+    loaded_pre, loaded_post = make_kadp_pre_post_processors(loaded.config, pretrained_path=str(folder))
+    assert [type(step).__name__ for step in loaded_post.steps] == [type(step).__name__ for step in postprocessor.steps]
