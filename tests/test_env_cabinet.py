@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from observation_checks import assert_observation_contract
 
 import gym_kadp  # noqa: F401  (registers the gym_kadp/* ids)
 from gym_kadp.experts.base import run_episode
@@ -63,13 +64,8 @@ def test_reset_is_deterministic_and_within_the_documented_ranges(env):
 
 def test_observation_matches_its_space_and_sees_the_cabinet(env):
     observation, info = env.reset(seed=3)
-    assert set(observation) == {"agent_pos", "pointcloud"}
-    assert observation["agent_pos"].shape == (8,) and observation["agent_pos"].dtype == np.float32
+    assert_observation_contract(env, observation, NUM_POINTS, floor_tolerance=1e-4)
     cloud = observation["pointcloud"]
-    assert cloud.shape == (NUM_POINTS, 3) and cloud.dtype == np.float32
-    assert np.all(np.isfinite(observation["agent_pos"])) and np.all(np.isfinite(cloud))
-    assert env.observation_space.contains(observation)
-    assert cloud[:, 2].min() >= -1e-4, "no point may lie below the table top (z = 0)"
     # The cabinet is a task fixture (TASK_GROUP), so its front edge shows in the cloud.
     assert np.any(cloud[:, 0] > env.unwrapped.cabinet.front_x - 0.01)
     assert info["arm_scene_contacts"] == 0 and not info["is_success"]

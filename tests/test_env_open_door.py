@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from observation_checks import assert_observation_contract
 
 import gym_kadp  # noqa: F401  (registers the environments)
 from gym_kadp.experts.base import run_episode
@@ -76,15 +77,10 @@ def test_door_poses_stay_in_documented_ranges_and_start_closed(env):
 
 def test_observations_match_their_space(env):
     observation, info = env.reset(seed=0)
-    assert set(observation) == {"agent_pos", "pointcloud"}
-    assert observation["agent_pos"].shape == (8,) and observation["agent_pos"].dtype == np.float32
+    assert_observation_contract(env, observation, NUM_POINTS)
     cloud = observation["pointcloud"]
-    assert cloud.shape == (NUM_POINTS, 3) and cloud.dtype == np.float32
-    assert np.all(np.isfinite(observation["agent_pos"])) and np.all(np.isfinite(cloud))
-    assert env.observation_space.contains(observation)
     assert info["is_success"] is False
-    # Nothing below the table, and the door (half a metre tall) is what the camera sees.
-    assert cloud[:, 2].min() >= -1e-3
+    # The door (half a metre tall) is what the camera sees.
     assert cloud[:, 2].max() > 0.4
     assert np.all(np.abs(cloud[:, 0] - env.unwrapped.door_position[0]) < 0.3)
 

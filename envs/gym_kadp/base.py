@@ -17,6 +17,7 @@ from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
     OBS_TYPES,
     ContactMonitor,
+    LazyRenderer,
     action_space,
     assemble_observation,
     observation_space,
@@ -95,7 +96,7 @@ class PandaTaskEnv(gym.Env):
             if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
                 raise ValueError(f"Unknown pixel camera {name!r}; known: {[c.name for c in cameras]}")
         self.image_size = image_size
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer = LazyRenderer(self.model, image_size)
 
         description = self.robot_description
         self.controller = JointTargetController(
@@ -172,9 +173,7 @@ class PandaTaskEnv(gym.Env):
 
     def close(self) -> None:
         """Frees the GL context; call it (LeRobot's CLIs do) or teardown prints EGL errors."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
 
     # ------------------------------------------------------------------ observation
     @property
@@ -198,11 +197,7 @@ class PandaTaskEnv(gym.Env):
         )
 
     def _render_camera(self, camera: str) -> np.ndarray:
-        if self._renderer is None:
-            width, height = self.image_size
-            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
-        self._renderer.update_scene(self.data, camera=camera)
-        return self._renderer.render().copy()
+        return self._renderer.frame(self.data, camera)
 
     # ------------------------------------------------------------------ contacts
     @property

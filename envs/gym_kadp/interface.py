@@ -61,6 +61,31 @@ def assemble_observation(
     return observation
 
 
+class LazyRenderer:
+    """One ``mujoco.Renderer``, created on the first frame asked for and freed by ``close``.
+
+    Most runs never render (point clouds need no GL), so the EGL context is only made
+    when pixels or videos are requested; closing it explicitly avoids EGL errors at exit.
+    """
+
+    def __init__(self, model: mujoco.MjModel, image_size: tuple[int, int]) -> None:
+        self._model = model
+        self.image_size = image_size
+        self._renderer: mujoco.Renderer | None = None
+
+    def frame(self, data: mujoco.MjData, camera: str | mujoco.MjvCamera) -> np.ndarray:
+        if self._renderer is None:
+            width, height = self.image_size
+            self._renderer = mujoco.Renderer(self._model, height=height, width=width)
+        self._renderer.update_scene(data, camera=camera)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
 def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
     """Ids of ``root`` and every body below it."""
     bodies = set()

@@ -41,6 +41,7 @@ from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
     OBS_TYPES,
     ContactMonitor,
+    LazyRenderer,
     action_space,
     assemble_observation,
     observation_space,
@@ -220,7 +221,7 @@ class KitchenTaskEnv(gym.Env):
         )
         self.pixel_cameras = tuple(pixel_cameras)
         self.image_size = image_size
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer = LazyRenderer(self.model, image_size)
 
         self.controller = JointTargetController(
             self.joint_lower, self.joint_upper, self.velocity_limits, CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED
@@ -302,9 +303,7 @@ class KitchenTaskEnv(gym.Env):
         return self._render_camera(self.pixel_cameras[0])
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
         self.kitchen.close()
 
     # ------------------------------------------------------------------ state
@@ -346,9 +345,6 @@ class KitchenTaskEnv(gym.Env):
 
     def _render_camera(self, name: str) -> np.ndarray:
         """A frame from a free camera placed at one of our (base-frame) camera poses."""
-        if self._renderer is None:
-            width, height = self.image_size
-            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
         spec = self.cameras[name]
         position = self.base_position + self.base_rotation @ np.asarray(spec.position)
         look_at = self.base_position + self.base_rotation @ np.asarray(spec.look_at)
@@ -361,8 +357,7 @@ class KitchenTaskEnv(gym.Env):
         camera.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
         camera.elevation = float(np.degrees(np.arcsin(forward[2] / distance)))
         self.model.vis.global_.fovy = spec.fovy_degrees  # free cameras use the model's fovy
-        self._renderer.update_scene(self.data, camera=camera)
-        return self._renderer.render().copy()
+        return self._renderer.frame(self.data, camera)
 
     # ------------------------------------------------------------------ contacts
     def contact_counts(self) -> dict[str, int]:
