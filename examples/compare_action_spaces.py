@@ -50,8 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, default=Path("outputs/compare"))
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed, the same for every variant")
+    parser.add_argument("--eval-episodes", type=int, default=20)
     args = parser.parse_args(argv)
 
     quickstart = Path(sys.executable).parent / "kadp-quickstart"
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = args.output / name.lower().replace(" ", "_").replace("/", "").replace("-", "_")
         command = [
             str(quickstart), "--task", args.task, "--episodes", str(args.episodes), "--steps", str(args.steps),
-            "--eval-episodes", str(args.eval_episodes), "--output", str(run_dir), "--data", str(data),
+            "--seed", str(args.seed), "--eval-episodes", str(args.eval_episodes), "--output", str(run_dir), "--data", str(data),
             "--overwrite-training", *[f"--policy-arg={flag}" for flag in VARIANTS[name]],
         ]
         print(f"== {name}: {' '.join(command)}", flush=True)

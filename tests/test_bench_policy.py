@@ -72,3 +72,61 @@ def test_unknown_variant_names_the_known_ones():
     assert "dp4" in done.stderr
     for name in known_variants():
         assert name in done.stderr
+
+
+def _saved_kadp(folder) -> dict:
+    """A real KADP policy folder as lerobot-train writes it (config.json + model.safetensors)."""
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_kadp.configuration_kadp import KADPConfig
+    from lerobot_kadp.modeling_kadp import KADPPolicy
+
+    config = KADPConfig(
+        device="cpu",
+        input_features={
+            "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
+            "observation.pointcloud": PolicyFeature(FeatureType.ENV, (128, 3)),
+        },
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (8,))},
+    )
+    torch.manual_seed(5)
+    policy = KADPPolicy(config)
+    policy.save_pretrained(folder)
+    return {k: v.clone() for k, v in policy.state_dict().items()}
+
+
+def test_a_trained_checkpoint_is_timed_with_its_own_weights(tmp_path):
+    import torch
+
+    from lerobot_kadp.benchmarks.policy import TRAINED, collect_env_episodes, load_trained_kadp, measure, sample_batches
+
+    saved = _saved_kadp(tmp_path / "model")
+    done = run(
+        script("kadp-bench"), "--json", "policy", *TINY, "--num-points", "128", "--env-state-points", "16",
+        "--variants", "kadp", REFERENCE, "--kadp-checkpoint", str(tmp_path / "model"),
+    )
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert list(figures["variants"]) == ["kadp", TRAINED, REFERENCE]
+    assert_variant_figures(figures["variants"][TRAINED])
+    assert figures["variants"][TRAINED]["checkpoint"] == str(tmp_path / "model")
+    assert sorted(figures["ratios_vs_diffusion"]) == sorted(["kadp", TRAINED])
+
+    # The timed training steps change the weights; the chunks are timed with the checkpoint's.
+    episodes = collect_env_episodes("PickCube-v0", 12, 128, 0)
+    train = sample_batches(episodes, 2, 2, 2, 8, 0)
+    obs = [{k: v[:1] for k, v in b.items() if k.startswith("observation.")} for b in train]
+    variant = load_trained_kadp(str(tmp_path / "model"), train, obs)
+    variant.policy.train(True)
+    variant.train_step(0)
+    assert any(not torch.equal(variant.policy.state_dict()[k], saved[k]) for k in saved)
+    measure([variant], warmup=1, steps=2, chunks=1, seed=0)
+    restored = variant.policy.state_dict()
+    assert all(torch.equal(restored[k], saved[k]) for k in saved)
+
+
+def test_a_folder_without_a_saved_policy_is_rejected_before_any_work(tmp_path):
+    done = run(script("kadp-bench"), "policy", "--kadp-checkpoint", str(tmp_path))
+    assert done.returncode == 2
+    assert "config.json" in done.stderr and "pretrained_model" in done.stderr

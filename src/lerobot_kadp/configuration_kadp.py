@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
-from lerobot.optim import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_kadp.optimizer import KADPAdamWConfig
 from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots
 
 POLICY_TYPE = "kadp"
@@ -228,8 +228,9 @@ class KADPConfig(PreTrainedConfig):
     def num_joints(self) -> int:
         return len(get_description(self.robot).joint_names)
 
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(
+    def get_optimizer_preset(self) -> KADPAdamWConfig:
+        """The paper's AdamW, run by PyTorch's fused kernel where the device has one."""
+        return KADPAdamWConfig(
             lr=self.optimizer_lr,
             betas=self.optimizer_betas,
             eps=self.optimizer_eps,

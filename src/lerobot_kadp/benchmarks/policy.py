@@ -11,7 +11,10 @@ calls of all variants interleaved round by round (the order rotates every round)
 What one timed call contains:
 
 * training step: ``policy.forward`` (loss) + ``backward`` + gradient clipping (as
-  ``lerobot-train`` does) + an AdamW step, on a batch of ``batch_size`` windows;
+  ``lerobot-train`` does) + a step of the policy's own optimizer preset, built as
+  ``lerobot-train`` builds it (KADP: AdamW with PyTorch's fused kernel; LeRobot's
+  diffusion: its Adam preset, PyTorch's default per-tensor loop), on a batch of
+  ``batch_size`` windows;
 * action chunk: ``policy.predict_action_chunk`` for one (1, n_obs_steps, ...) observation:
   every DDIM step of the network and whatever turns its output into joint commands: for
   KADP in node space the batched IK of Algorithm 2 and the final IK, for ``ee`` / ``erj``
@@ -52,6 +55,14 @@ KADP_VARIANTS: dict[str, dict[str, Any]] = {
 
 REFERENCE = "diffusion"
 """LeRobot's own Diffusion Policy, the baseline every ratio is taken against."""
+
+TRAINED = "kadp_trained"
+"""A trained KADP checkpoint (``--kadp-checkpoint``): its chunks cost what a deployed policy's do.
+
+With random weights the generated nodes are far from any arm configuration, so every IK
+of the reverse process runs to its iteration cap; a trained policy's predictions are
+nearly consistent and its IK converges in a few iterations.
+"""
 
 TARGET_RATIO_VS_DIFFUSION = 1.5
 TARGET_CHUNK_LATENCY_S = 0.13
@@ -182,6 +193,12 @@ class BenchedPolicy:
     grad_clip_norm: float
     train_batches: list[dict[str, Tensor]]
     observations: list[dict[str, Tensor]]
+    acting_state: dict[str, Tensor] | None = None
+    """Weights to act with, restored before chunks are timed (a checkpoint's, untouched by the timed training)."""
+
+    def restore_acting_state(self) -> None:
+        if self.acting_state is not None:
+            self.policy.load_state_dict(self.acting_state)
 
     def train_step(self, index: int) -> None:
         loss, _ = self.policy.forward(self.train_batches[index % len(self.train_batches)])
@@ -204,12 +221,10 @@ class BenchedPolicy:
         return sum(p.numel() for p in self._parameters)
 
 
-def _adamw(params, config) -> torch.optim.AdamW:
-    """The same optimizer for every variant, with each config's own hyper-parameters."""
-    return torch.optim.AdamW(
-        list(params), lr=config.optimizer_lr, betas=tuple(config.optimizer_betas),
-        eps=config.optimizer_eps, weight_decay=config.optimizer_weight_decay,
-    )
+def _preset_optimizer(policy, config) -> tuple[torch.optim.Optimizer, float]:
+    """(optimizer, gradient-clip norm) of the policy's training preset, as lerobot-train builds them."""
+    preset = config.get_optimizer_preset()
+    return preset.build(policy.get_optim_params()), preset.grad_clip_norm
 
 
 def _observation_only(batch: dict[str, Tensor], index: int) -> dict[str, Tensor]:
@@ -235,8 +250,29 @@ def build_kadp(name: str, overrides: dict[str, Any], num_points: int, train: lis
     )
     torch.manual_seed(seed)
     policy = KADPPolicy(config)
-    return BenchedPolicy(name, policy, _adamw(policy.get_optim_params(), config),
-                         config.optimizer_grad_clip_norm, train, obs)
+    return BenchedPolicy(name, policy, *_preset_optimizer(policy, config), train, obs)
+
+
+def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> BenchedPolicy:
+    """A saved KADP policy (a ``pretrained_model`` folder), timed like the other variants.
+
+    Its training steps use its own optimizer preset; its chunks are timed with the
+    checkpoint's weights, restored after the timed training steps have changed them.
+    """
+    import copy
+    from pathlib import Path
+
+    from lerobot_kadp.modeling_kadp import KADPPolicy
+
+    folder = Path(checkpoint)
+    missing = [name for name in ("config.json", "model.safetensors") if not (folder / name).is_file()]
+    if missing:
+        raise ValueError(f"--kadp-checkpoint {checkpoint} must be a saved KADP policy folder; missing {missing}")
+    policy = KADPPolicy.from_pretrained(str(folder))
+    policy.config.device = "cpu"
+    policy.to("cpu")
+    state = copy.deepcopy(policy.state_dict())
+    return BenchedPolicy(TRAINED, policy, *_preset_optimizer(policy, policy.config), train, obs, acting_state=state)
 
 
 def reference_config_kwargs(kadp_config) -> dict[str, Any]:
@@ -276,8 +312,7 @@ def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: i
     )
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config)
-    clip = config.get_optimizer_preset().grad_clip_norm
-    return BenchedPolicy(REFERENCE, policy, _adamw(policy.get_optim_params(), config), clip, train, obs)
+    return BenchedPolicy(REFERENCE, policy, *_preset_optimizer(policy, config), train, obs)
 
 
 class ReferenceInputs:
@@ -342,6 +377,7 @@ def _set_mode(variants: list[BenchedPolicy], train: bool) -> None:
     for variant in variants:
         variant.policy.train(train)
         if not train:
+            variant.restore_acting_state()
             variant.policy.reset()
 
 
@@ -377,6 +413,7 @@ def run_policy_benchmark(
     dataset_repo_id: str | None = None,
     dataset_root: str | None = None,
     seed: int = 0,
+    kadp_checkpoint: str | None = None,
 ) -> dict:
     """Build the shared data and every requested variant, time them together, return the figures."""
     from lerobot_kadp.configuration_kadp import KADPConfig
@@ -398,6 +435,8 @@ def run_policy_benchmark(
     obs = [_observation_only(batch, 0) for batch in single]
     built = [build_kadp(name, KADP_VARIANTS[name], num_points, train, obs, seed)
              for name in variants if name in KADP_VARIANTS]
+    if kadp_checkpoint is not None:
+        built.append(load_trained_kadp(kadp_checkpoint, train, obs))
     if REFERENCE in variants:
         convert = ReferenceInputs(episodes, env_state_points)
         built.append(build_reference(env_state_points, [convert(b) for b in train], [convert(o) for o in obs], seed))
@@ -408,6 +447,8 @@ def run_policy_benchmark(
         row["train_samples_per_s"] = batch_size / row["train_step"]["median_s"]
         row["parameters"] = variant.parameter_count
         row["overrides"] = KADP_VARIANTS.get(variant.name, {})
+        if variant.name == TRAINED:
+            row["checkpoint"] = kadp_checkpoint
         rows[variant.name] = row
     return {
         "settings": {

@@ -60,6 +60,8 @@ def _add_policy_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--dataset-repo-id", default=None, help="read a recorded LeRobotDataset instead of the env")
     parser.add_argument("--dataset-root", default=None, help="local folder of --dataset-repo-id")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--kadp-checkpoint", default=None, metavar="PRETRAINED_MODEL",
+                        help="also time this trained KADP policy (a pretrained_model folder) as 'kadp_trained'")
 
 
 def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> list[str]:
@@ -135,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
         for name in ("batch_size", "steps", "chunks", "frames", "num_points", "env_state_points"):
             if getattr(args, name) < 1:
                 parser.error(f"--{name.replace('_', '-')} must be >= 1")
+        if args.kadp_checkpoint is not None and not (Path(args.kadp_checkpoint) / "config.json").is_file():
+            parser.error(f"--kadp-checkpoint {args.kadp_checkpoint} has no config.json; "
+                         "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
         figures = run_policy_benchmark(
             variants,
             batch_size=args.batch_size,
@@ -148,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             dataset_repo_id=args.dataset_repo_id,
             dataset_root=args.dataset_root,
             seed=args.seed,
+            kadp_checkpoint=args.kadp_checkpoint,
         )
         text = format_policy_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands

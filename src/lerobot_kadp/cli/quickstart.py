@@ -2,7 +2,10 @@
 
 1. records expert demonstrations of the task with ``kadp-collect`` (kept and resumed in
    the output folder, so a second run reuses them);
-2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``;
+2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``, at learning rate
+   ``--lr`` (1e-3): the paper's 1e-4 suits its 3000 epochs on a GPU, but over the
+   quickstart's 4000 steps (about 50 epochs of 20 demos) it left the policy short of the
+   cube on some training seeds (10% success on seed 2, against 100% at 1e-3);
 3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
@@ -59,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-points", type=int, default=256)
     parser.add_argument("--steps", type=int, default=4000, help="training steps")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
+    parser.add_argument("--lr", type=float, default=1e-3,
+                        help="peak learning rate of the cosine schedule (the paper's 1e-4 needs far longer training)")
     parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--num-workers", type=int, default=1,
                         help="dataloader workers (1: batches are read on the second core while the first trains)")
     parser.add_argument("--output", type=Path, default=Path("outputs/quickstart"))
@@ -73,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     bad = [flag for flag in args.policy_arg if not flag.startswith("--policy.")]
     if bad:
         parser.error(f"--policy-arg takes lerobot-train policy flags of the form --policy.NAME=VALUE, got {bad}")
+    if any(flag.startswith("--policy.optimizer_lr") for flag in args.policy_arg):
+        parser.error("set the learning rate with --lr, not --policy-arg=--policy.optimizer_lr")
+    if not args.lr > 0:
+        parser.error(f"--lr must be > 0, got {args.lr}")
 
     import gym_kadp
 
@@ -106,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     _run(
         [
             str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
-            "--policy.push_to_hub=false", *args.policy_arg, f"--dataset.repo_id={repo_id}",
+            "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *args.policy_arg, f"--dataset.repo_id={repo_id}",
             f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}", f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0",
             f"--save_freq={args.steps}", "--log_freq=100", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
         ],
@@ -129,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "task": args.task,
         "policy_args": args.policy_arg,
+        "learning_rate": args.lr,
         "success_rate_percent": success,
         "eval_episodes": args.eval_episodes,
         "video": str(videos[0]) if videos else None,
