@@ -20,6 +20,10 @@ What one timed call contains:
   KADP in node space the batched IK of Algorithm 2 and the final IK, for ``ee`` / ``erj``
   the IK from the generated pose, for ``joint`` only the de-normalisation.
 
+``--kadp-checkpoint`` adds a trained KADP policy (``kadp_trained``): random weights make
+every IK of the reverse process run to its cap, a trained policy's do not, so only a
+trained policy's chunk latency is what a deployment sees.
+
 What is NOT timed, for any variant: LeRobot's pre/post processors, data loading and
 batch assembly. KADP takes raw metric / radian tensors and normalises inside its own
 forward (FK of the state, the workspace map), so that work is in its figures; LeRobot's
