@@ -22,7 +22,7 @@ def positive_finite(value: float) -> bool:
 
 
 def assert_variant_figures(row: dict) -> None:
-    for phase in ("train_step", "chunk"):
+    for phase in ("preprocess", "train_step", "chunk"):
         assert positive_finite(row[phase]["median_s"]) and positive_finite(row[phase]["p95_s"]), phase
         assert row[phase]["p95_s"] >= row[phase]["median_s"]
     assert positive_finite(row["train_samples_per_s"])
@@ -42,9 +42,16 @@ def test_every_variant_gets_figures_and_ratios_against_diffusion(tmp_path):
     for row in figures["variants"].values():
         assert_variant_figures(row)
     assert sorted(figures["ratios_vs_diffusion"]) == sorted(KADP_VARIANTS)
-    for ratio in figures["ratios_vs_diffusion"].values():
+    reference = figures["variants"][REFERENCE]
+    for name, ratio in figures["ratios_vs_diffusion"].items():
         assert positive_finite(ratio["train_step"]) and positive_finite(ratio["chunk"])
-        assert isinstance(ratio["meets_target"], bool)
+        row = figures["variants"][name]
+        with_preprocess = (row["preprocess"]["median_s"] + row["train_step"]["median_s"]) / (
+            reference["preprocess"]["median_s"] + reference["train_step"]["median_s"])
+        assert math.isclose(ratio["train_step_with_preprocess"], with_preprocess)
+        assert math.isclose(row["train_samples_per_s"],
+                            2 / (row["preprocess"]["median_s"] + row["train_step"]["median_s"]))
+        assert ratio["meets_target"] == (max(with_preprocess, ratio["chunk"]) <= 1.5)
     assert sorted(figures["chunk_latency_vs_target"]) == sorted(KADP_VARIANTS)
     assert all(positive_finite(r) for r in figures["chunk_latency_vs_target"].values())
     assert figures["targets"] == {"ratio_vs_diffusion": 1.5, "chunk_latency_s": 0.13}
@@ -64,6 +71,7 @@ def test_a_recorded_dataset_and_a_subset_of_variants(tmp_path):
     assert "local/test_pick" in table and "128 points" in table
     assert "kadp " in table and "diffusion" in table and "joint" not in table
     assert "vs diffusion" in table and "the paper's 0.13 s" in table
+    assert "prep s" in table and "with preprocessing" in table
 
 
 def test_unknown_variant_names_the_known_ones():

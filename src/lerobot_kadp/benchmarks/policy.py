@@ -24,15 +24,16 @@ What one timed call contains:
 every IK of the reverse process run to its cap, a trained policy's do not, so only a
 trained policy's chunk latency is what a deployment sees.
 
-What is NOT timed, for any variant: LeRobot's pre/post processors, data loading and
-batch assembly. KADP takes raw metric / radian tensors and normalises inside its own
-forward (FK of the state, the workspace map), so that work is in its figures; LeRobot's
-diffusion policy expects its processors' min/max normalisation, which is applied to its
-copy of the batches once, before timing, so its figures contain only its network work.
-Its point-cloud input is ``observation.environment_state``: the same clouds, downsampled
-to a fixed set of points (it has no point encoder, and a full 1024-point cloud would make
-its conditioning vector 6k wide) and flattened. It returns only the ``n_action_steps``
-executed actions while KADP returns the full horizon; both denoise the full horizon.
+Each variant's preprocessing is timed on its own, not inside the training step: KADP's
+is its saved preprocessor step (``kadp_arm_features_processor``: FK of state and action,
+farthest point sampling of the cloud, the workspace map), LeRobot diffusion's the min/max
+normalisation its processors apply and the cloud's downsampling to a fixed set of points,
+flattened into ``observation.environment_state`` (it has no point encoder, and a full
+1024-point cloud would make its conditioning vector 6k wide). Training steps and chunks
+then run on the preprocessed batches, as ``lerobot-train`` and ``lerobot-eval`` run them;
+the ratios are printed with and without the preprocessing. Data loading and batch
+assembly are not timed. Diffusion returns only the ``n_action_steps`` executed actions
+while KADP returns the full horizon; both denoise the full horizon.
 """
 
 from __future__ import annotations
@@ -189,16 +190,28 @@ def _window_batch(episodes: list[Episode], picks: list[tuple[int, int]], n_obs: 
 # ---------------------------------------------------------------------------- variants
 @dataclass
 class BenchedPolicy:
-    """One variant: its policy, its optimizer and its own view of the shared batches."""
+    """One variant: its policy, its optimizer, its preprocessing and its view of the shared batches.
+
+    ``raw_train_batches`` / ``raw_observations`` are the shared raw batches; ``preprocess``
+    turns one into what the policy reads, and the timed calls use its results.
+    """
 
     name: str
     policy: torch.nn.Module
     optimizer: torch.optim.Optimizer
     grad_clip_norm: float
-    train_batches: list[dict[str, Tensor]]
-    observations: list[dict[str, Tensor]]
+    raw_train_batches: list[dict[str, Tensor]]
+    raw_observations: list[dict[str, Tensor]]
+    preprocess: Callable[[dict[str, Tensor]], dict[str, Tensor]]
     acting_state: dict[str, Tensor] | None = None
     """Weights to act with, restored before chunks are timed (a checkpoint's, untouched by the timed training)."""
+
+    def __post_init__(self) -> None:
+        self.train_batches = [self.preprocess(batch) for batch in self.raw_train_batches]
+        self.observations = [self.preprocess(batch) for batch in self.raw_observations]
+
+    def preprocess_step(self, index: int) -> dict[str, Tensor]:
+        return self.preprocess(self.raw_train_batches[index % len(self.raw_train_batches)])
 
     def restore_acting_state(self) -> None:
         if self.acting_state is not None:
@@ -254,7 +267,21 @@ def build_kadp(name: str, overrides: dict[str, Any], num_points: int, train: lis
     )
     torch.manual_seed(seed)
     policy = KADPPolicy(config)
-    return BenchedPolicy(name, policy, *_preset_optimizer(policy, config), train, obs)
+    return BenchedPolicy(name, policy, *_preset_optimizer(policy, config), train, obs, kadp_preprocessing(config))
+
+
+def kadp_preprocessing(config) -> Callable[[dict[str, Tensor]], dict[str, Tensor]]:
+    """Batch -> batch through KADP's saved preprocessor step for ``config``, as the pipeline runs it."""
+    from lerobot.processor.converters import batch_to_transition, transition_to_batch
+
+    from lerobot_kadp.processor_kadp import KADPArmFeaturesProcessorStep
+
+    step = KADPArmFeaturesProcessorStep.from_config(config)
+
+    def preprocess(batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        return transition_to_batch(step(batch_to_transition(batch)))
+
+    return preprocess
 
 
 def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> BenchedPolicy:
@@ -276,7 +303,8 @@ def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> Be
     policy.config.device = "cpu"
     policy.to("cpu")
     state = copy.deepcopy(policy.state_dict())
-    return BenchedPolicy(TRAINED, policy, *_preset_optimizer(policy, policy.config), train, obs, acting_state=state)
+    return BenchedPolicy(TRAINED, policy, *_preset_optimizer(policy, policy.config), train, obs,
+                         kadp_preprocessing(policy.config), acting_state=state)
 
 
 def reference_config_kwargs(kadp_config) -> dict[str, Any]:
@@ -297,7 +325,8 @@ def reference_config_kwargs(kadp_config) -> dict[str, Any]:
     }
 
 
-def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: int) -> BenchedPolicy:
+def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: int,
+                    preprocess: Callable[[dict[str, Tensor]], dict[str, Tensor]]) -> BenchedPolicy:
     """LeRobot's DiffusionPolicy on normalised state + flattened, downsampled cloud."""
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
@@ -316,7 +345,7 @@ def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: i
     )
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config)
-    return BenchedPolicy(REFERENCE, policy, *_preset_optimizer(policy, config), train, obs)
+    return BenchedPolicy(REFERENCE, policy, *_preset_optimizer(policy, config), train, obs, preprocess)
 
 
 class ReferenceInputs:
@@ -386,7 +415,12 @@ def _set_mode(variants: list[BenchedPolicy], train: bool) -> None:
 
 
 def measure(variants: list[BenchedPolicy], warmup: int, steps: int, chunks: int, seed: int) -> dict[str, dict]:
-    """Warm up, then time training steps and action chunks of all variants, interleaved."""
+    """Warm up, then time preprocessing, training steps and action chunks of all variants, interleaved."""
+    with torch.no_grad():
+        for variant in variants:
+            for index in range(warmup):
+                variant.preprocess_step(index)
+        preprocess = time_round_robin({v.name: v.preprocess_step for v in variants}, steps)
     _set_mode(variants, train=True)
     for variant in variants:
         for index in range(warmup):
@@ -400,7 +434,11 @@ def measure(variants: list[BenchedPolicy], warmup: int, steps: int, chunks: int,
                 variant.predict_chunk(index)
         torch.manual_seed(seed)
         chunk = time_round_robin({v.name: v.predict_chunk for v in variants}, chunks)
-    return {name: {"train_step": _summary_s(train[name]), "chunk": _summary_s(chunk[name])} for name in train}
+    return {
+        name: {"preprocess": _summary_s(preprocess[name]), "train_step": _summary_s(train[name]),
+               "chunk": _summary_s(chunk[name])}
+        for name in train
+    }
 
 
 # ---------------------------------------------------------------------------- the run
@@ -443,12 +481,12 @@ def run_policy_benchmark(
         built.append(load_trained_kadp(kadp_checkpoint, train, obs))
     if REFERENCE in variants:
         convert = ReferenceInputs(episodes, env_state_points)
-        built.append(build_reference(env_state_points, [convert(b) for b in train], [convert(o) for o in obs], seed))
+        built.append(build_reference(env_state_points, train, obs, seed, convert))
     timings = measure(built, warmup, steps, chunks, seed)
     rows = {}
     for variant in built:
         row = timings[variant.name]
-        row["train_samples_per_s"] = batch_size / row["train_step"]["median_s"]
+        row["train_samples_per_s"] = batch_size / _with_preprocess_s(row)
         row["parameters"] = variant.parameter_count
         row["overrides"] = KADP_VARIANTS.get(variant.name, {})
         if variant.name == TRAINED:
@@ -474,7 +512,11 @@ def run_policy_benchmark(
 
 
 def _ratios(rows: dict[str, dict]) -> dict[str, dict]:
-    """Median train-step and chunk time of each KADP variant over the reference's (empty without it)."""
+    """Median train-step (without / with preprocessing) and chunk time of each variant over the reference's.
+
+    The target counts the training step with its preprocessing, since lerobot-train runs the
+    preprocessor in its training loop. Empty without the reference.
+    """
     if REFERENCE not in rows:
         return {}
     reference = rows[REFERENCE]
@@ -483,10 +525,15 @@ def _ratios(rows: dict[str, dict]) -> dict[str, dict]:
         if name == REFERENCE:
             continue
         train = row["train_step"]["median_s"] / reference["train_step"]["median_s"]
+        with_preprocess = _with_preprocess_s(row) / _with_preprocess_s(reference)
         chunk = row["chunk"]["median_s"] / reference["chunk"]["median_s"]
-        ratios[name] = {"train_step": train, "chunk": chunk,
-                        "meets_target": max(train, chunk) <= TARGET_RATIO_VS_DIFFUSION}
+        ratios[name] = {"train_step": train, "train_step_with_preprocess": with_preprocess, "chunk": chunk,
+                        "meets_target": max(with_preprocess, chunk) <= TARGET_RATIO_VS_DIFFUSION}
     return ratios
+
+
+def _with_preprocess_s(row: dict) -> float:
+    return row["preprocess"]["median_s"] + row["train_step"]["median_s"]
 
 
 def format_policy_table(figures: dict) -> str:
@@ -497,22 +544,25 @@ def format_policy_table(figures: dict) -> str:
         f"batch {settings['batch_size']}, {settings['train_steps']} train steps / {settings['chunks']} chunks "
         f"per variant (interleaved), {settings['threads']} thread(s), preset {settings['preset']} "
         f"U-Net {tuple(settings['down_dims'])}, {settings['num_inference_steps']} DDIM steps",
-        f"  {'variant':<12} {'train step s':>13} {'p95':>8} {'samples/s':>10} {'chunk s':>9} {'p95':>8} "
-        f"{'params':>10}",
+        f"  {'variant':<12} {'prep s':>8} {'train step s':>13} {'p95':>8} {'samples/s':>10} {'chunk s':>9} "
+        f"{'p95':>8} {'params':>10}",
     ]
     for name, row in figures["variants"].items():
         lines.append(
-            f"  {name:<12} {row['train_step']['median_s']:>13.4f} {row['train_step']['p95_s']:>8.4f} "
+            f"  {name:<12} {row['preprocess']['median_s']:>8.4f} {row['train_step']['median_s']:>13.4f} "
+            f"{row['train_step']['p95_s']:>8.4f} "
             f"{row['train_samples_per_s']:>10.1f} {row['chunk']['median_s']:>9.4f} {row['chunk']['p95_s']:>8.4f} "
             f"{row['parameters']:>10,}"
         )
     targets = figures["targets"]
     ratios = figures["ratios_vs_diffusion"]
     if ratios:
-        lines.append(f"  vs {REFERENCE} (medians; target <= {targets['ratio_vs_diffusion']}):")
+        lines.append(f"  vs {REFERENCE} (medians; target <= {targets['ratio_vs_diffusion']} for the training step "
+                     "with its preprocessing and for the chunk; samples/s include preprocessing):")
         for name, ratio in ratios.items():
             lines.append(
-                f"    {name:<12} train step x{ratio['train_step']:.2f}  chunk x{ratio['chunk']:.2f}"
+                f"    {name:<12} train step x{ratio['train_step']:.2f} "
+                f"(x{ratio['train_step_with_preprocess']:.2f} with preprocessing)  chunk x{ratio['chunk']:.2f}"
                 + ("" if ratio["meets_target"] else "  above target")
             )
     for name, ratio in figures["chunk_latency_vs_target"].items():
