@@ -20,9 +20,10 @@ What one timed call contains:
   KADP in node space the batched IK of Algorithm 2 and the final IK, for ``ee`` / ``erj``
   the IK from the generated pose, for ``joint`` only the de-normalisation.
 
-``--kadp-checkpoint`` adds a trained KADP policy (``kadp_trained``): random weights make
-every IK of the reverse process run to its cap, a trained policy's do not, so only a
-trained policy's chunk latency is what a deployment sees.
+``--kadp-checkpoint`` adds a trained KADP policy (``kadp_trained``): how many iterations
+the IK of the reverse process takes depends on what the network predicts, so a trained
+policy's chunk latency is the one a deployment sees (on PickCube it came out within a few
+percent of the freshly initialised policy's).
 
 Each variant's preprocessing is timed on its own, not inside the training step: KADP's
 is its saved preprocessor step (``kadp_arm_features_processor``: FK of state and action,
@@ -62,12 +63,18 @@ REFERENCE = "diffusion"
 """LeRobot's own Diffusion Policy, the baseline every ratio is taken against."""
 
 TRAINED = "kadp_trained"
-"""A trained KADP checkpoint (``--kadp-checkpoint``): its chunks cost what a deployed policy's do.
+"""A trained KADP checkpoint (``--kadp-checkpoint``): its chunks cost what a deployed policy's do,
+since the IK's iteration count depends on the predictions."""
 
-With random weights the generated nodes are far from any arm configuration, so every IK
-of the reverse process runs to its iteration cap; a trained policy's predictions are
-nearly consistent and its IK converges in a few iterations.
-"""
+CHECKPOINT_FILES = ("config.json", "model.safetensors")
+"""What a saved policy folder (``.../checkpoints/last/pretrained_model``) must hold."""
+
+
+def missing_checkpoint_files(folder: str) -> list[str]:
+    """The files of :data:`CHECKPOINT_FILES` that ``folder`` lacks (empty: it can be loaded)."""
+    from pathlib import Path
+
+    return [name for name in CHECKPOINT_FILES if not (Path(folder) / name).is_file()]
 
 TARGET_RATIO_VS_DIFFUSION = 1.5
 TARGET_CHUNK_LATENCY_S = 0.13
@@ -291,15 +298,13 @@ def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> Be
     checkpoint's weights, restored after the timed training steps have changed them.
     """
     import copy
-    from pathlib import Path
 
     from lerobot_kadp.modeling_kadp import KADPPolicy
 
-    folder = Path(checkpoint)
-    missing = [name for name in ("config.json", "model.safetensors") if not (folder / name).is_file()]
+    missing = missing_checkpoint_files(checkpoint)
     if missing:
-        raise ValueError(f"--kadp-checkpoint {checkpoint} must be a saved KADP policy folder; missing {missing}")
-    policy = KADPPolicy.from_pretrained(str(folder))
+        raise ValueError(f"{checkpoint} must be a saved KADP policy folder; missing {missing}")
+    policy = KADPPolicy.from_pretrained(checkpoint)
     policy.config.device = "cpu"
     policy.to("cpu")
     state = copy.deepcopy(policy.state_dict())

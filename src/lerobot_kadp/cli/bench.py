@@ -126,7 +126,12 @@ def main(argv: list[str] | None = None) -> int:
         figures = run_expert_benchmark(tasks, range(args.seeds), env_kwargs, progress=not args.no_progress)
         text = format_expert_table(figures)
     elif args.benchmark == "policy":
-        from lerobot_kadp.benchmarks.policy import format_policy_table, known_variants, run_policy_benchmark
+        from lerobot_kadp.benchmarks.policy import (
+            format_policy_table,
+            known_variants,
+            missing_checkpoint_files,
+            run_policy_benchmark,
+        )
 
         variants = args.variants or known_variants()
         unknown = sorted(set(variants) - set(known_variants()))
@@ -137,8 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         for name in ("batch_size", "steps", "chunks", "frames", "num_points", "env_state_points"):
             if getattr(args, name) < 1:
                 parser.error(f"--{name.replace('_', '-')} must be >= 1")
-        if args.kadp_checkpoint is not None and not (Path(args.kadp_checkpoint) / "config.json").is_file():
-            parser.error(f"--kadp-checkpoint {args.kadp_checkpoint} has no config.json; "
+        missing = [] if args.kadp_checkpoint is None else missing_checkpoint_files(args.kadp_checkpoint)
+        if missing:
+            parser.error(f"--kadp-checkpoint {args.kadp_checkpoint} lacks {missing}; "
                          "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
         figures = run_policy_benchmark(
             variants,
