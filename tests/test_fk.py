@@ -55,3 +55,17 @@ def test_fk_rejects_wrong_joint_count(panda):
 def test_fk_on_cuda_matches_cpu(panda):
     q = torch.as_tensor(panda.random_configurations(64, seed=5))
     np.testing.assert_allclose(panda.fk(q.cuda()).cpu().numpy(), panda.fk(q).numpy(), atol=1e-6)
+
+
+def test_mujoco_fk_for_sampling_matches_the_differentiable_fk(panda):
+    q = panda.random_configurations(60, seed=3).reshape(3, 4, 5, 7)
+    nodes = panda.fk_numpy(q)
+    assert nodes.shape == (3, 4, 5, 8, 3) and nodes.dtype == np.float64
+    reference = panda.fk(torch.as_tensor(q, dtype=torch.float64)).numpy()
+    np.testing.assert_allclose(nodes, reference, atol=1e-6, rtol=0)
+    assert panda.fk_numpy(q[0, 0, 0]).shape == (8, 3)
+
+
+def test_mujoco_fk_rejects_joints_of_the_wrong_size(panda):
+    with pytest.raises(ValueError, match=r"\(\.\.\., 7\)"):
+        panda.fk_numpy(np.zeros((2, 6)))

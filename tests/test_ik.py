@@ -158,3 +158,32 @@ def test_a_call_can_cap_its_iterations_and_the_next_call_is_uncapped(panda):
     assert full.iterations.max() > 2 and full.residual.mean() < capped.residual.mean()
     with pytest.raises(ValueError, match="max_iterations"):
         panda.ik(nodes_of(panda, goal), q_init=start, max_iterations=0)
+
+
+def test_joint_box_limit_gives_minks_configuration_limit_rows(panda):
+    """The cheaper limit is the same constraint: identical G and h for hinge-only arms."""
+    import mink
+
+    from lerobot_kadp.kinematics.ik import JointBoxLimit
+
+    model = panda.kinematic_model.model
+    box, reference = JointBoxLimit(model), mink.ConfigurationLimit(model, gain=1.0)
+    configuration = mink.Configuration(model)
+    for q in panda.random_configurations(20, seed=4):
+        configuration.update(q)
+        ours, theirs = box.compute_qp_inequalities(configuration, 0.1), reference.compute_qp_inequalities(configuration, 0.1)
+        np.testing.assert_allclose(ours.G, theirs.G, atol=0)
+        np.testing.assert_allclose(ours.h, theirs.h, atol=1e-12)
+
+
+def test_joint_box_limit_refuses_a_model_with_other_joints():
+    import mujoco
+
+    from lerobot_kadp.kinematics.ik import JointBoxLimit
+
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    assert not JointBoxLimit.applies_to(model)
+    with pytest.raises(ValueError, match="limited hinges or slides"):
+        JointBoxLimit(model)

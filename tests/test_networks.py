@@ -93,3 +93,24 @@ def test_cross_attention_computes_what_torch_multihead_attention_does(cond_dim):
     expected, _ = reference(x, tokens, tokens, need_weights=False)
     torch.testing.assert_close(ours(x, tokens), expected, atol=1e-5, rtol=1e-5)
     assert torch.all(ours.query.bias == 0) and torch.all(ours.out.bias == 0)  # initialised like it, too
+
+
+@pytest.mark.parametrize(("kernel", "stride", "padding", "steps"), [(5, 1, 2, 8), (5, 1, 2, 2), (3, 2, 1, 8), (1, 1, 0, 4)])
+def test_matmul_conv_computes_what_torch_conv1d_computes(kernel, stride, padding, steps):
+    """Same output and gradients as nn.Conv1d with the same weights, so checkpoints carry over."""
+    from lerobot_kadp.unet import MatmulConv1d
+
+    torch.manual_seed(0)
+    ours = MatmulConv1d(12, 20, kernel, stride=stride, padding=padding)
+    reference = torch.nn.Conv1d(12, 20, kernel, stride=stride, padding=padding)
+    reference.load_state_dict(ours.state_dict())
+    x = torch.randn(3, 12, steps, requires_grad=True)
+    x_reference = x.detach().clone().requires_grad_(True)
+    out, expected = ours(x), reference(x_reference)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    weights = torch.randn_like(out)
+    (out * weights).sum().backward()
+    (expected * weights).sum().backward()
+    torch.testing.assert_close(x.grad, x_reference.grad, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(ours.weight.grad, reference.weight.grad, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(ours.bias.grad, reference.bias.grad, rtol=1e-5, atol=1e-5)

@@ -530,3 +530,15 @@ def test_hub_upload_folder_holds_everything_from_pretrained_needs(tmp_path, monk
     )
     loaded_pre, loaded_post = make_kadp_pre_post_processors(loaded.config, pretrained_path=str(folder))
     assert [type(step).__name__ for step in loaded_post.steps] == [type(step).__name__ for step in postprocessor.steps]
+
+
+def test_traced_sampling_gives_the_eager_chunk_and_leaves_the_state_dict_alone(panda):
+    traced, eager = make_policy(), make_policy(traced_inference=False)
+    traced.eval(), eager.eval()
+    keys = set(traced.state_dict())
+    noise = torch.randn(traced.noise_shape(BATCH), generator=torch.Generator().manual_seed(11))
+    first = traced.predict_action_chunk(observation(panda, seed=2), noise=noise)
+    second = eager.predict_action_chunk(observation(panda, seed=2), noise=noise)
+    torch.testing.assert_close(first, second, rtol=0, atol=1e-4)
+    assert traced._traced_networks and not eager._traced_networks
+    assert set(traced.state_dict()) == keys

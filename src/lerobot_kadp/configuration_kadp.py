@@ -81,6 +81,9 @@ class KADPConfig(PreTrainedConfig):
         intermediate_ik_iterations: cap on mink iterations of the IK in every denoising
             step but the last (0: no cap). Each step's iterate stays feasible whatever
             the cap; the last step, which the chunk lands on, is solved in full.
+        traced_inference: run the U-Net's sampling calls from a TorchScript trace of the
+            same network (same weights, same results): about 30% less time per denoising
+            step on a CPU, where Python dispatch dominates at batch 1. False runs eagerly.
         workspace_low / workspace_high: the box the single isotropic affine map takes to
             about [-1, 1]; point cloud and nodes share it.
         gripper_max_opening: finger distance (m) of the fully open gripper; the observed
@@ -116,7 +119,8 @@ class KADPConfig(PreTrainedConfig):
     kinematic_constraints: bool = True
     forward_map: str = "exact"
     ik_node_weights: list[float] | None = None
-    intermediate_ik_iterations: int = 3
+    intermediate_ik_iterations: int = 1
+    traced_inference: bool = True
     ik_mlp_hidden_dim: int = 512
     ik_mlp_steps: int = 6000
     ik_mlp_batch_size: int = 1024

@@ -34,6 +34,7 @@ import copy
 import logging
 import time
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -66,9 +67,13 @@ from lerobot_kadp.kinematic_diffusion import KinematicDiffusion
 from lerobot_kadp.kinematics import RobotKinematics
 from lerobot_kadp.kinematics.ik_mlp import IKMLP, train_ik_mlp
 from lerobot_kadp.point_encoder import PointCloudEncoder
+from lerobot_kadp.traced_inference import TracedInference
 from lerobot_kadp.unet import CrossAttentionUNet1D
 
 logger = logging.getLogger(__name__)
+
+UNetCall = Callable[[Tensor, Tensor, Tensor], Tensor]
+"""(noisy chunk, timesteps, observation tokens) -> prediction: the U-Net or its trace."""
 
 def _with_time_axis(x: Tensor, feature_ndim: int, steps: int) -> Tensor:
     """(B, T, *feature) unchanged; (B, *feature) repeated to (B, steps, *feature)."""
@@ -109,7 +114,7 @@ class _GripperRidingDenoiser:
     scheduler (same configuration, same timesteps) right after the shared prediction.
     """
 
-    def __init__(self, network: nn.Module, tokens: Tensor, gripper_noise: Tensor, template: DDIMScheduler,
+    def __init__(self, network: UNetCall, tokens: Tensor, gripper_noise: Tensor, template: DDIMScheduler,
                  num_inference_steps: int) -> None:
         self.network = network
         self.tokens = tokens
@@ -173,6 +178,7 @@ class KADPPolicy(PreTrainedPolicy):
         self.last_ik_error_mm_per_sample: Tensor | None = None
         self.chunk_metrics = ChunkMetrics()
         self._max_step = torch.as_tensor(config.max_joint_step(self.robot.velocity_limits), dtype=torch.float32)
+        self._traced_networks: dict[int, TracedInference] = {}
         self._queues: dict[str, deque] = {}
         self.reset()
 
@@ -207,11 +213,22 @@ class KADPPolicy(PreTrainedPolicy):
         update_ema(self.ema_observation_encoder, self.observation_encoder, decay)
         update_ema(self.ema_unet, self.unet, decay)
 
-    def _acting_networks(self) -> tuple[nn.Module, nn.Module]:
-        """(observation encoder, U-Net) that generate actions: the averages once training has updated them."""
+    def _acting_networks(self) -> tuple[nn.Module, nn.Module | TracedInference]:
+        """(observation encoder, U-Net) that generate actions: the averages once training has updated them.
+
+        The U-Net comes wrapped in its trace when ``traced_inference`` is set (it runs ten
+        times per chunk; the encoder runs once).
+        """
         if self.config.use_ema and int(self.ema_updates) > 0:
-            return self.ema_observation_encoder, self.ema_unet
-        return self.observation_encoder, self.unet
+            encoder, unet = self.ema_observation_encoder, self.ema_unet
+        else:
+            encoder, unet = self.observation_encoder, self.unet
+        if not self.config.traced_inference:
+            return encoder, unet
+        traced = self._traced_networks.get(id(unet))
+        if traced is None or traced.module is not unet:
+            traced = self._traced_networks[id(unet)] = TracedInference(unet)
+        return encoder, traced
 
     def reset(self) -> None:
         """Clear the observation history and the action queue; call on every env reset."""
@@ -423,7 +440,7 @@ class KADPPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ sampling
     def _sample_node_space(
-        self, unet: nn.Module, tokens: Tensor, noise: Tensor, current: np.ndarray
+        self, unet: UNetCall, tokens: Tensor, noise: Tensor, current: np.ndarray
     ) -> tuple[Tensor, Tensor, Tensor]:
         """Algorithm 2 for the nodes, the gripper channel alongside; returns (joints, channel, IK error m)."""
         inner_shape = self.diffusion.noise_shape(noise.shape[0], self.config.horizon)
@@ -434,7 +451,7 @@ class KADPPolicy(PreTrainedPolicy):
         result = self.diffusion.sample(denoiser, current, self.config.horizon, noise=node_noise)
         return result.joints, denoiser.gripper, result.ik_error
 
-    def _sample_plain(self, unet: nn.Module, tokens: Tensor, noise: Tensor) -> Tensor:
+    def _sample_plain(self, unet: UNetCall, tokens: Tensor, noise: Tensor) -> Tensor:
         """Plain DDIM in the baselines' space (joint, ee, erj), gripper channel last; returns the sample."""
         scheduler = DDIMScheduler.from_config(self.diffusion.sample_scheduler.config)
         scheduler.set_timesteps(self.config.num_inference_steps)

@@ -27,9 +27,34 @@ class SinusoidalEmbedding(nn.Module):
         return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+class MatmulConv1d(nn.Conv1d):
+    """``nn.Conv1d`` computed on the CPU as one matrix product of the unfolded input.
+
+    The U-Net's sequences are short (the horizon, 8, halved down to 2 steps) and its
+    channels wide; for such shapes PyTorch's CPU convolution measured up to 2-3x slower
+    than the equivalent GEMM, forward and backward (256 channels over 2 steps), and
+    never faster. Parameters, initialisation and results are ``nn.Conv1d``'s, so
+    checkpoints do not depend on which computes them; other devices use the native kernel.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if (
+            x.device.type != "cpu" or x.ndim != 3 or self.groups != 1 or self.dilation != (1,)
+            or self.padding_mode != "zeros" or isinstance(self.padding, str)
+        ):
+            return super().forward(x)
+        batch, channels, _ = x.shape
+        (kernel,), (stride,), (padding,) = self.kernel_size, self.stride, self.padding
+        windows = F.pad(x, (padding, padding)).unfold(2, kernel, stride)  # (B, C, T_out, K)
+        steps = windows.shape[2]
+        columns = windows.permute(0, 2, 1, 3).reshape(batch * steps, channels * kernel)
+        out = F.linear(columns, self.weight.reshape(self.out_channels, channels * kernel), self.bias)
+        return out.view(batch, steps, self.out_channels).transpose(1, 2)
+
+
 def _conv_block(channels_in: int, channels_out: int, kernel: int, groups: int) -> nn.Sequential:
     return nn.Sequential(
-        nn.Conv1d(channels_in, channels_out, kernel, padding=kernel // 2),
+        MatmulConv1d(channels_in, channels_out, kernel, padding=kernel // 2),
         nn.GroupNorm(groups, channels_out),
         nn.Mish(),
     )
@@ -96,7 +121,7 @@ class CrossAttentionResidualBlock(nn.Module):
         self.step = nn.Sequential(nn.Mish(), nn.Linear(step_dim, channels_out))
         self.norm = nn.LayerNorm(channels_out)
         self.attention = CrossAttention(channels_out, cond_dim, heads)
-        self.skip = nn.Conv1d(channels_in, channels_out, 1) if channels_in != channels_out else nn.Identity()
+        self.skip = MatmulConv1d(channels_in, channels_out, 1) if channels_in != channels_out else nn.Identity()
 
     def forward(self, x: torch.Tensor, step: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         h = self.first(x) + self.step(step)[..., None]
@@ -127,7 +152,7 @@ class CrossAttentionUNet1D(nn.Module):
             last = index == len(down_dims) - 1
             self.down.append(nn.ModuleList([
                 block(c_in, c_out), block(c_out, c_out),
-                nn.Identity() if last else nn.Conv1d(c_out, c_out, 3, stride=2, padding=1),
+                nn.Identity() if last else MatmulConv1d(c_out, c_out, 3, stride=2, padding=1),
             ]))
         self.middle = nn.ModuleList([block(down_dims[-1], down_dims[-1]), block(down_dims[-1], down_dims[-1])])
         self.up = nn.ModuleList()
@@ -138,7 +163,7 @@ class CrossAttentionUNet1D(nn.Module):
                 nn.ConvTranspose1d(c_out, c_out, 4, stride=2, padding=1),
             ]))
         self.head = nn.Sequential(_conv_block(down_dims[0], down_dims[0], kernel, groups),
-                                  nn.Conv1d(down_dims[0], action_dim, 1))
+                                  MatmulConv1d(down_dims[0], action_dim, 1))
         self.downsampling = 2 ** (len(down_dims) - 1)
 
     def forward(self, sample: torch.Tensor, timesteps: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:

@@ -1,9 +1,12 @@
-"""Batched, differentiable forward kinematics from joints to nodes (pytorch-kinematics)."""
+"""Forward kinematics from joints to nodes: batched and differentiable (pytorch-kinematics),
+or by MuJoCo for the CPU-side sampling loop."""
 
 from __future__ import annotations
 
 import copy
 
+import mujoco
+import numpy as np
 import pytorch_kinematics as pk
 import torch
 
@@ -49,3 +52,31 @@ class NodeForwardKinematics:
         frames = chain.forward_kinematics(flat, frame_indices=self._frame_indices)
         nodes = torch.stack([frames[name].get_matrix()[:, :3, 3] for name in self._site_names], dim=-2)
         return nodes.reshape(*leading, len(self._site_names), 3)
+
+
+class MuJoCoNodeKinematics:
+    """The same map, joints -> nodes, by MuJoCo on the CPU in float64, without autograd.
+
+    Sampling needs FK of one short chunk per denoising step and no gradient; for that,
+    MuJoCo's forward kinematics of the very model the IK solves on costs a few
+    microseconds per configuration, about a tenth of a batched pytorch-kinematics call.
+    Not thread-safe: it owns one ``MjData``.
+    """
+
+    def __init__(self, kinematic_model: KinematicModel) -> None:
+        self._model = kinematic_model.model
+        self._data = mujoco.MjData(self._model)
+        self._site_ids = kinematic_model.node_site_ids
+        self.num_joints = self._model.nq
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim == 0 or q.shape[-1] != self.num_joints:
+            raise ValueError(f"fk expects joints of shape (..., {self.num_joints}), got {q.shape}")
+        flat = q.reshape(-1, self.num_joints)
+        nodes = np.empty((len(flat), len(self._site_ids), 3))
+        for index, configuration in enumerate(flat):
+            self._data.qpos[:] = configuration
+            mujoco.mj_kinematics(self._model, self._data)
+            nodes[index] = self._data.site_xpos[self._site_ids]
+        return nodes.reshape(*q.shape[:-1], len(self._site_ids), 3)

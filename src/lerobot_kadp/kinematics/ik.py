@@ -98,6 +98,39 @@ class NodePositionTask(mink.Task):
         return self._jacobian
 
 
+class JointBoxLimit(mink.Limit):
+    """mink's configuration limit for an arm whose joints are all limited hinges or slides.
+
+    For such joints the tangent space is the joint space itself, so the limit rows are
+    ``q_min - q <= dq <= q_max - q`` with a constant G; ``mink.ConfigurationLimit`` builds
+    the same rows through MuJoCo's general ``mj_differentiatePos`` on every call, which
+    costs about a fifth of an IK iteration of a 7-joint arm.
+    """
+
+    def __init__(self, model: mujoco.MjModel, gain: float = 1.0) -> None:
+        if not self.applies_to(model):
+            raise ValueError("JointBoxLimit needs a model whose joints are all limited hinges or slides")
+        self.lower = model.jnt_range[:, 0].copy()
+        self.upper = model.jnt_range[:, 1].copy()
+        self.gain = gain
+        identity = np.eye(model.nv)
+        self._G = np.vstack([identity, -identity])
+
+    @staticmethod
+    def applies_to(model: mujoco.MjModel) -> bool:
+        simple = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        return (
+            model.njnt == model.nq == model.nv
+            and all(int(kind) in simple for kind in model.jnt_type)
+            and bool(np.all(model.jnt_limited))
+        )
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+        del dt  # position limits do not depend on the step length
+        q = configuration.q
+        return mink.Constraint(G=self._G, h=self.gain * np.concatenate([self.upper - q, q - self.lower]))
+
+
 class NodeIK:
     """Node IK for one kinematic model; not thread-safe (it owns one MjData)."""
 
@@ -124,7 +157,8 @@ class NodeIK:
         self.node_weights = weights
         self._configuration = mink.Configuration(self._model)
         self._task = NodePositionTask(self._model, self._site_ids, weights, self.options.lm_damping)
-        self._limits = [mink.ConfigurationLimit(self._model, gain=1.0)]
+        box = JointBoxLimit.applies_to(self._model)
+        self._limits = [JointBoxLimit(self._model) if box else mink.ConfigurationLimit(self._model, gain=1.0)]
         self._seed = SequentialAxisSeed(self._model, self._site_ids)
         self._pin: tuple[int, float] | None = None
         self._iteration_cap = self.options.max_iterations
@@ -300,4 +334,4 @@ class NodeIK:
 
     def _residual(self) -> float:
         errors = self._configuration.data.site_xpos[self._site_ids] - self._task.target
-        return float(np.mean(np.linalg.norm(errors, axis=1)))
+        return float(np.sqrt(np.einsum("ij,ij->i", errors, errors)).mean())

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from lerobot_kadp.kinematics.description import RobotDescription
-from lerobot_kadp.kinematics.fk import NodeForwardKinematics
+from lerobot_kadp.kinematics.fk import MuJoCoNodeKinematics, NodeForwardKinematics
 from lerobot_kadp.kinematics.ik import IKOptions, IKResult, NodeIK
 from lerobot_kadp.kinematics.model import KinematicModel, build_kinematic_model
 from lerobot_kadp.kinematics.registry import get_description, get_node_set
@@ -65,6 +65,18 @@ class RobotKinematics:
         Differentiable, batched over any leading dimensions, on the tensor's device.
         """
         return self._fk(q)
+
+    @cached_property
+    def _fk_mujoco(self) -> MuJoCoNodeKinematics:
+        return MuJoCoNodeKinematics(self.kinematic_model)
+
+    def fk_numpy(self, q: np.ndarray) -> np.ndarray:
+        """The nodes of :meth:`fk` as a float64 numpy array, by MuJoCo on the CPU.
+
+        For loops that need no gradient and few configurations at a time (the reverse
+        diffusion process): about ten times cheaper there than :meth:`fk`.
+        """
+        return self._fk_mujoco(q)
 
     @cached_property
     def _ik(self) -> NodeIK:
