@@ -57,15 +57,19 @@ def test_fk_on_cuda_matches_cpu(panda):
     np.testing.assert_allclose(panda.fk(q.cuda()).cpu().numpy(), panda.fk(q).numpy(), atol=1e-6)
 
 
-def test_mujoco_fk_for_sampling_matches_the_differentiable_fk(panda):
-    q = panda.random_configurations(60, seed=3).reshape(3, 4, 5, 7)
-    nodes = panda.fk_numpy(q)
-    assert nodes.shape == (3, 4, 5, 8, 3) and nodes.dtype == np.float64
-    reference = panda.fk(torch.as_tensor(q, dtype=torch.float64)).numpy()
-    np.testing.assert_allclose(nodes, reference, atol=1e-6, rtol=0)
-    assert panda.fk_numpy(q[0, 0, 0]).shape == (8, 3)
+def test_small_cpu_batches_without_gradient_give_the_differentiable_result(panda):
+    """FK of a small no-grad CPU batch runs on MuJoCo; it must be the same map as the autograd path."""
+    q = torch.as_tensor(panda.random_configurations(60, seed=3)).reshape(3, 4, 5, 7)
+    fast = panda.fk(q)
+    tracked = q.clone().requires_grad_(True)
+    differentiable = panda.fk(tracked)
+    assert fast.shape == (3, 4, 5, 8, 3) and fast.dtype == q.dtype and not fast.requires_grad
+    np.testing.assert_allclose(fast.numpy(), differentiable.detach().numpy(), atol=1e-6, rtol=0)
+    differentiable.sum().backward()
+    assert torch.isfinite(tracked.grad).all() and tracked.grad.abs().sum() > 0
+    assert panda.fk(q[0, 0, 0].float()).dtype == torch.float32
 
 
-def test_mujoco_fk_rejects_joints_of_the_wrong_size(panda):
+def test_fk_rejects_joints_of_the_wrong_size(panda):
     with pytest.raises(ValueError, match=r"\(\.\.\., 7\)"):
-        panda.fk_numpy(np.zeros((2, 6)))
+        panda.fk(torch.zeros(2, 6))

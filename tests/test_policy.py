@@ -141,7 +141,7 @@ def test_weight_average_is_updated_by_lerobot_trains_hook_and_acts(panda):
     from lerobot_kadp.ema import ema_decay
 
     assert ema_decay(0) == 0.0 and 0.0 < ema_decay(10) < ema_decay(1000) <= 0.9999
-    policy = make_policy()
+    policy = make_policy(ema_update_every=1)
     names = {name for name, p in policy.named_parameters() if any(p is q for q in policy.get_optim_params())}
     assert names and not any(name.startswith("ema_") for name in names)
     obs = observation(panda)
@@ -163,6 +163,39 @@ def test_weight_average_is_updated_by_lerobot_trains_hook_and_acts(panda):
     torch.testing.assert_close(policy.predict_action_chunk(dict(obs), noise=noise), after_update, rtol=0, atol=0)
     assert not torch.equal(before, after_update) and 0 < decay < 1
     assert int(policy.ema_updates) == 1
+
+
+def test_weight_average_folded_every_few_steps_spans_the_steps_in_between(panda):
+    """Every ``ema_update_every`` steps, with the product of the per-step decays: the
+    per-step average exactly, for weights that held still over the window."""
+    from lerobot_kadp.ema import ema_decay, window_decay
+
+    every = 3
+    policy = make_policy(ema_update_every=every)
+    reference = make_policy(ema_update_every=1)
+    reference.load_state_dict(policy.state_dict())
+    obs = observation(panda)
+    noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(1))
+    policy.eval()
+    start = [p.detach().clone() for p in policy.ema_unet.parameters()]
+    with torch.no_grad():
+        for network in (policy.unet, reference.unet):
+            for parameter in network.parameters():
+                parameter.add_(0.01)
+    for _ in range(1, every):
+        policy.update()
+        reference.update()
+        assert all(torch.equal(a, b) for a, b in zip(policy.ema_unet.parameters(), start))
+    live_acts = policy.predict_action_chunk(dict(obs), noise=noise)  # nothing folded yet: the live weights act
+    policy.update()
+    reference.update()
+    assert int(policy.ema_updates) == every
+    for averaged, per_step in zip(policy.ema_unet.parameters(), reference.ema_unet.parameters()):
+        torch.testing.assert_close(averaged, per_step, rtol=1e-5, atol=1e-6)
+    assert not torch.equal(live_acts, policy.predict_action_chunk(dict(obs), noise=noise))
+    assert window_decay(7, 3) == pytest.approx(ema_decay(5) * ema_decay(6) * ema_decay(7))
+    with pytest.raises(ValueError, match="window"):
+        window_decay(7, 0)
 
 
 # ---------------------------------------------------------------------------- sampling
@@ -301,6 +334,8 @@ def test_config_rejects_bad_settings():
         KADPConfig(device="cpu", encoder_points=-1)
     with pytest.raises(ValueError, match="intermediate_ik_iterations"):
         KADPConfig(device="cpu", intermediate_ik_iterations=-2)
+    with pytest.raises(ValueError, match="ema_update_every"):
+        KADPConfig(device="cpu", ema_update_every=0)
     paper = KADPConfig(device="cpu", preset="paper")
     assert paper.down_dims == (256, 512, 1024) and paper.encoder_points == 0
     assert KADPConfig(device="cpu").encoder_points == 256

@@ -101,6 +101,10 @@ class KADPConfig(PreTrainedConfig):
         use_ema / ema_power / ema_max_decay: act with an exponential moving average of the
             trained weights (as Diffusion Policy and DP3 do), decay 1 - (1 + step) ** -power
             capped at ``ema_max_decay``; ``lerobot-train`` updates it after every step.
+        ema_update_every: fold the weights into the average every this many steps, with
+            the decay of all the steps in between (1: every step). Each fold is a pass over
+            every weight, about 5% of a ``cpu`` preset training step on a CPU; the average
+            spans hundreds of steps, so folding every 10 changes it very little.
         do_mask_loss_for_padding: drop padded action steps (``action_is_pad``) from the
             loss. Off by default: LeRobot pads by repeating the episode's last frame,
             which is a valid "hold still" target.
@@ -147,6 +151,7 @@ class KADPConfig(PreTrainedConfig):
     use_ema: bool = True
     ema_power: float = 0.75
     ema_max_decay: float = 0.9999
+    ema_update_every: int = 10
 
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_identity_normalization)
 
@@ -212,6 +217,8 @@ class KADPConfig(PreTrainedConfig):
             )
         if self.intermediate_ik_iterations < 0:
             raise ValueError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
+        if self.ema_update_every < 1:
+            raise ValueError(f"ema_update_every must be >= 1, got {self.ema_update_every}")
         if not 0.0 <= self.ema_max_decay < 1.0 or not self.ema_power > 0:
             raise ValueError(
                 f"ema_max_decay must be in [0, 1) and ema_power > 0, got {self.ema_max_decay} and {self.ema_power}"

@@ -9,6 +9,8 @@ early on the average follows the weights closely.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -18,6 +20,19 @@ def ema_decay(step: int, power: float = 0.75, max_decay: float = 0.9999) -> floa
     if step <= 0:
         return 0.0
     return float(min(max_decay, 1.0 - (1.0 + step) ** -power))
+
+
+def window_decay(last_step: int, window: int, power: float = 0.75, max_decay: float = 0.9999) -> float:
+    """Decay of one update that folds the ``window`` steps ending at ``last_step`` at once.
+
+    The product of the per-step decays: averaging every ``window`` steps with it gives
+    exactly the per-step average whenever the weights held still over the window, and
+    about it otherwise, since the average spans hundreds of steps. One update every few
+    steps is what makes the average cheap: each costs a pass over every weight.
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    return float(math.prod(ema_decay(step, power, max_decay) for step in range(last_step - window + 1, last_step + 1)))
 
 
 @torch.no_grad()

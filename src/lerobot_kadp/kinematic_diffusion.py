@@ -84,12 +84,6 @@ class KinematicDiffusion:
         """Normalised nodes of normalised joints (differentiable)."""
         return self.workspace.normalize(self.robot.fk(self.joints.denormalize(u)))
 
-    def _sampling_nodes_of(self, u: torch.Tensor) -> torch.Tensor:
-        """:meth:`nodes_of` for the reverse process, by MuJoCo: no gradient is needed there,
-        and a chunk's few configurations cost a tenth of a pytorch-kinematics call."""
-        q = self.joints.denormalize(u.detach().cpu()).double().numpy()
-        return self.workspace.normalize(torch.from_numpy(self.robot.fk_numpy(q)).to(torch.float32))
-
     def _solve_ik(
         self, nodes_normalized: torch.Tensor, q_init: np.ndarray, chain: bool, max_iterations: int | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -152,7 +146,7 @@ class KinematicDiffusion:
         prediction = None
         last = len(scheduler.timesteps) - 1
         for index, t in enumerate(scheduler.timesteps):
-            nodes_t = self._sampling_nodes_of(sample) if self.constrained else sample
+            nodes_t = self.nodes_of(sample) if self.constrained else sample
             timesteps = torch.full((batch,), int(t), dtype=torch.long)
             prediction = denoise(nodes_t, timesteps)
             if self.constrained:
@@ -166,7 +160,7 @@ class KinematicDiffusion:
         if self.constrained:
             # The last DDIM step lands on q0_hat: A_0 = FK(q_0) is feasible by construction,
             # and its IK (warm-started at q_0) measures what the joint limits cost.
-            final_nodes = self._sampling_nodes_of(sample)
+            final_nodes = self.nodes_of(sample)
             q_init, chain = self.joints.denormalize(sample).double().numpy(), False
         else:
             final_nodes = sample

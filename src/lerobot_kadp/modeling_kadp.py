@@ -61,7 +61,7 @@ from lerobot_kadp.arm_features import (
 from lerobot_kadp.arm_representation import NodeRepresentation
 from lerobot_kadp.chunk_metrics import ChunkMetrics
 from lerobot_kadp.command_limits import limit_chunk
-from lerobot_kadp.ema import ema_decay, update_ema
+from lerobot_kadp.ema import update_ema, window_decay
 from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.kinematic_diffusion import KinematicDiffusion
 from lerobot_kadp.kinematics import RobotKinematics
@@ -205,11 +205,18 @@ class KADPPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def update(self) -> None:
-        """Fold the weights of the optimizer step just taken into the average (lerobot-train calls this)."""
+        """Count the optimizer step just taken (lerobot-train calls this after each) and,
+        every ``ema_update_every`` steps, fold the current weights into the average.
+
+        ``ema_updates`` counts steps; the update's decay spans the steps since the last one.
+        """
         if not self.config.use_ema:
             return
         self.ema_updates += 1
-        decay = ema_decay(int(self.ema_updates), self.config.ema_power, self.config.ema_max_decay)
+        steps, every = int(self.ema_updates), self.config.ema_update_every
+        if steps % every:
+            return
+        decay = window_decay(steps, every, self.config.ema_power, self.config.ema_max_decay)
         update_ema(self.ema_observation_encoder, self.observation_encoder, decay)
         update_ema(self.ema_unet, self.unet, decay)
 
@@ -219,7 +226,7 @@ class KADPPolicy(PreTrainedPolicy):
         The U-Net comes wrapped in its trace when ``traced_inference`` is set (it runs ten
         times per chunk; the encoder runs once).
         """
-        if self.config.use_ema and int(self.ema_updates) > 0:
+        if self.config.use_ema and int(self.ema_updates) >= self.config.ema_update_every:
             encoder, unet = self.ema_observation_encoder, self.ema_unet
         else:
             encoder, unet = self.observation_encoder, self.unet

@@ -16,9 +16,10 @@ from torch import nn
 def farthest_point_subsample(points: torch.Tensor, count: int) -> torch.Tensor:
     """(..., P, 3) -> (..., count, 3) by farthest point sampling, starting from point 0.
 
-    Clouds that gym_kadp records are already in farthest-point order, so for them this
-    keeps their first ``count`` points; any other cloud is thinned evenly over its extent
-    rather than by index. Clouds with at most ``count`` points pass unchanged.
+    Any cloud is thinned evenly over its extent rather than by index, and repeated
+    points (gym_kadp pads a scene with fewer hits than ``num_points`` by repeating them)
+    are picked only once every distinct point has been. Clouds with at most ``count``
+    points pass unchanged.
     """
     if points.shape[-2] <= count:
         return points

@@ -52,6 +52,7 @@ from lerobot_kadp.benchmarks.timing import summarize_ms
 
 KADP_VARIANTS: dict[str, dict[str, Any]] = {
     "kadp": {},
+    "kadp_eager": {"traced_inference": False},
     "kadp_no_kc": {"kinematic_constraints": False},
     "joint": {"action_space": "joint"},
     "ee": {"action_space": "ee"},

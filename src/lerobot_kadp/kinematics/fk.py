@@ -1,5 +1,5 @@
 """Forward kinematics from joints to nodes: batched and differentiable (pytorch-kinematics),
-or by MuJoCo for the CPU-side sampling loop."""
+or by MuJoCo for small batches that need no gradient."""
 
 from __future__ import annotations
 
@@ -57,10 +57,11 @@ class NodeForwardKinematics:
 class MuJoCoNodeKinematics:
     """The same map, joints -> nodes, by MuJoCo on the CPU in float64, without autograd.
 
-    Sampling needs FK of one short chunk per denoising step and no gradient; for that,
-    MuJoCo's forward kinematics of the very model the IK solves on costs a few
-    microseconds per configuration, about a tenth of a batched pytorch-kinematics call.
-    Not thread-safe: it owns one ``MjData``.
+    Much of KADP's FK needs no gradient and covers few configurations: a chunk per
+    denoising step, a training batch's features and noisy actions. MuJoCo's forward
+    kinematics of the very model the IK solves on costs a few microseconds per
+    configuration there, where a pytorch-kinematics call pays about 0.4 ms of overhead
+    whatever its size. Not thread-safe: it owns one ``MjData``.
     """
 
     def __init__(self, kinematic_model: KinematicModel) -> None:

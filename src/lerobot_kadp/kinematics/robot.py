@@ -15,6 +15,12 @@ from lerobot_kadp.kinematics.model import KinematicModel, build_kinematic_model
 from lerobot_kadp.kinematics.registry import get_description, get_node_set
 
 
+MUJOCO_FK_MAX_BATCH = 512
+"""Up to this many configurations, a CPU FK without gradient runs on MuJoCo, one
+configuration at a time (a few microseconds each); larger batches amortise
+pytorch-kinematics' per-call overhead better."""
+
+
 class RobotKinematics:
     """Joints <-> nodes for one arm and node set.
 
@@ -62,21 +68,21 @@ class RobotKinematics:
     def fk(self, q: torch.Tensor) -> torch.Tensor:
         """Nodes ``(..., num_nodes, 3)`` in the base frame from joints ``(..., num_joints)``.
 
-        Differentiable, batched over any leading dimensions, on the tensor's device.
+        Differentiable, batched over any leading dimensions, on the tensor's device. A
+        small CPU batch that needs no gradient (features of a training batch, the noisy
+        actions of the forward process) is computed by MuJoCo instead, the same map at a
+        third of the cost; anything else by pytorch-kinematics.
         """
+        if (
+            torch.is_tensor(q) and q.device.type == "cpu" and not q.requires_grad and q.is_floating_point()
+            and q.ndim > 0 and q.shape[-1] == self.num_joints and q.numel() <= MUJOCO_FK_MAX_BATCH * self.num_joints
+        ):
+            return torch.from_numpy(self._fk_mujoco(q.detach().numpy())).to(q.dtype)
         return self._fk(q)
 
     @cached_property
     def _fk_mujoco(self) -> MuJoCoNodeKinematics:
         return MuJoCoNodeKinematics(self.kinematic_model)
-
-    def fk_numpy(self, q: np.ndarray) -> np.ndarray:
-        """The nodes of :meth:`fk` as a float64 numpy array, by MuJoCo on the CPU.
-
-        For loops that need no gradient and few configurations at a time (the reverse
-        diffusion process): about ten times cheaper there than :meth:`fk`.
-        """
-        return self._fk_mujoco(q)
 
     @cached_property
     def _ik(self) -> NodeIK:
