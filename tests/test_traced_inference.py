@@ -62,3 +62,15 @@ def test_a_deep_copy_has_its_own_network():
     assert duplicate.module is not network and duplicate._traces == {}
     with torch.no_grad():
         torch.testing.assert_close(duplicate(*inputs), traced(*inputs), rtol=0, atol=1e-5)
+
+
+def test_a_network_that_cannot_be_traced_runs_eagerly_with_one_warning(caplog):
+    class CountsRows(torch.nn.Module):  # a Python number cannot be a traced output
+        def forward(self, x: torch.Tensor) -> int:
+            return int(x.shape[0])
+
+    traced = TracedInference(CountsRows().eval())
+    with torch.no_grad(), caplog.at_level("WARNING"):
+        assert traced(torch.zeros(3, 2)) == 3
+        assert traced(torch.zeros(5, 2)) == 5
+    assert sum("running it eagerly" in record.message for record in caplog.records) == 1

@@ -75,6 +75,7 @@ logger = logging.getLogger(__name__)
 UNetCall = Callable[[Tensor, Tensor, Tensor], Tensor]
 """(noisy chunk, timesteps, observation tokens) -> prediction: the U-Net or its trace."""
 
+
 def _with_time_axis(x: Tensor, feature_ndim: int, steps: int) -> Tensor:
     """(B, T, *feature) unchanged; (B, *feature) repeated to (B, steps, *feature)."""
     if x.ndim == feature_ndim + 2:

@@ -20,6 +20,9 @@ What one timed call contains:
   KADP in node space the batched IK of Algorithm 2 and the final IK, for ``ee`` / ``erj``
   the IK from the generated pose, for ``joint`` only the de-normalisation.
 
+``kadp_eager`` is ``kadp`` with ``traced_inference=False``: its chunk shows what the traced
+U-Net saves, in the same run.
+
 ``--kadp-checkpoint`` adds a trained KADP policy (``kadp_trained``): how many iterations
 the IK of the reverse process takes depends on what the network predicts, so a trained
 policy's chunk latency is the one a deployment sees (on PickCube it came out within a few
