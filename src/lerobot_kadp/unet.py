@@ -31,10 +31,12 @@ class MatmulConv1d(nn.Conv1d):
     """``nn.Conv1d`` computed on the CPU as one matrix product of the unfolded input.
 
     The U-Net's sequences are short (the horizon, 8, halved down to 2 steps) and its
-    channels wide; for such shapes PyTorch's CPU convolution measured up to 2-3x slower
-    than the equivalent GEMM, forward and backward (256 channels over 2 steps), and
-    never faster. Parameters, initialisation and results are ``nn.Conv1d``'s, so
-    checkpoints do not depend on which computes them; other devices use the native kernel.
+    channels wide; for its wide layers PyTorch's CPU convolution measured 2-3x slower than
+    the equivalent GEMM (256 channels over 2 steps, forward and backward, at batch 1 and
+    16); for the narrow ones the GEMM is about even at batch 16 and a few microseconds
+    slower at batch 1. The whole U-Net runs faster this way, in training and in sampling. Parameters, initialisation and results are ``nn.Conv1d``'s,
+    so checkpoints do not depend on which computes them; other devices use the native
+    kernel.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
