@@ -64,7 +64,7 @@ def policy() -> KADPPolicy:
 
 
 def assert_safe_actions(actions: torch.Tensor, panda) -> None:
-    assert actions.shape == (BATCH, 8, 8)
+    assert actions.shape == (BATCH, 4, 8)  # n_action_steps executable actions, 7 joints + gripper
     assert torch.isfinite(actions).all()
     joints = actions[..., :7].numpy()
     assert np.all(joints >= panda.lower - 1e-6) and np.all(joints <= panda.upper + 1e-6)
@@ -251,9 +251,9 @@ def test_chunks_are_rate_limited_from_the_current_joints(panda, action_space):
     policy = make_policy(action_space=action_space, kinematic_constraints=False).eval()
     batch = observation(panda)
     actions = policy.predict_action_chunk(batch, generator=torch.Generator().manual_seed(0))
+    assert_safe_actions(actions, panda)
     max_step = torch.as_tensor(panda.velocity_limits, dtype=torch.float32) / policy.config.control_fps
-    start = policy.config.n_obs_steps - 1
-    path = torch.cat([batch["observation.state"][:, -1:, :7], actions[:, start:, :7]], dim=1)
+    path = torch.cat([batch["observation.state"][:, -1:, :7], actions[..., :7]], dim=1)
     assert (path.diff(dim=1).abs() <= max_step + 1e-6).all()
 
 
@@ -267,8 +267,8 @@ def test_same_noise_gives_the_same_chunk_and_wrong_noise_is_rejected(policy, pan
         policy.predict_action_chunk(observation(panda), noise=torch.zeros(BATCH, 8, 3))
 
 
-def test_select_action_executes_the_chunk_after_the_observation_offset(policy, panda):
-    """One chunk per n_action_steps, starting at index n_obs_steps - 1; reset() starts over."""
+def test_select_action_executes_exactly_the_predicted_chunk_in_order(policy, panda):
+    """One chunk per n_action_steps, the actions predict_action_chunk returns; reset() starts over."""
     policy.eval()
     policy.reset()
     single = {key: value[:, -1] for key, value in observation(panda, seed=5).items()}  # env steps: no time axis
@@ -276,11 +276,28 @@ def test_select_action_executes_the_chunk_after_the_observation_offset(policy, p
     obs = {key: torch.stack([value, value], dim=1) for key, value in single.items()}
     noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(4))
     chunk = policy.predict_action_chunk(obs, noise=noise)
+    assert chunk.shape == (BATCH, policy.config.n_action_steps, 8)
     steps = [policy.select_action(dict(single), noise=noise) for _ in range(policy.config.n_action_steps)]
-    torch.testing.assert_close(torch.stack(steps, dim=1), chunk[:, 1:5], rtol=0, atol=0)
+    torch.testing.assert_close(torch.stack(steps, dim=1), chunk, rtol=0, atol=0)
     assert len(policy._queues["action"]) == 0
     policy.reset()
     assert all(len(queue) == 0 for queue in policy._queues.values())
+
+
+def test_the_chunk_holds_still_where_the_network_gives_non_finite_joints(panda):
+    """A non-finite joint command holds the step before (the first: the robot's joints)."""
+    from lerobot_kadp.command_limits import safe_joint_chunk
+
+    lower, upper = torch.as_tensor(panda.lower), torch.as_tensor(panda.upper)
+    current = torch.as_tensor(panda.home, dtype=torch.float64)[None]
+    chunk = current[:, None].repeat(1, 3, 1) + 0.01
+    chunk[0, 0, 2] = float("nan")
+    chunk[0, 2, 4] = float("inf")
+    safe = safe_joint_chunk(chunk, lower, upper, torch.full((7,), 0.5, dtype=torch.float64), reference=current)
+    assert torch.isfinite(safe).all()
+    assert safe[0, 0, 2] == current[0, 2] and safe[0, 2, 4] == safe[0, 1, 4]
+    with pytest.raises(ValueError, match="no earlier command"):
+        safe_joint_chunk(chunk, lower, upper)
 
 
 # ---------------------------------------------------------------------------- checkpoints
@@ -344,37 +361,39 @@ def test_config_rejects_bad_settings():
 
 
 # ---------------------------------------------------------------------------- processors
-def test_safety_step_makes_any_action_safe(panda):
+def test_safety_step_makes_any_action_safe_and_remembers_nothing(panda):
     step = KADPActionSafetyProcessorStep(
-        lower=list(panda.lower), upper=list(panda.upper), home=list(panda.home)
+        lower=list(panda.lower), upper=list(panda.upper), home=list(panda.home), max_step=[0.1] * 7
     )
-    action = torch.tensor([[float("nan"), 10.0, -10.0, -1.0, 0.0, 0.0, float("inf"), 0.7]])
+    action = torch.tensor([[0.0, 10.0, -10.0, -1.0, 0.0, 0.0, 0.5, 0.7]])
     safe = step.action(action)
-    assert torch.isfinite(safe).all()
-    assert safe[0, 0] == pytest.approx(panda.home[0]) and safe[0, 6] == pytest.approx(panda.home[6])
     assert safe[0, 1] == pytest.approx(panda.upper[1]) and safe[0, 2] == pytest.approx(panda.lower[2])
     assert safe[0, 7] == 1.0
-    # A later NaN holds the last safe command rather than jumping home.
-    again = step.action(torch.tensor([[float("nan")] * 8]))
-    torch.testing.assert_close(again, safe)
-    step.reset()
-    with pytest.raises(ValueError, match="8 values"):
+    # No memory between calls: a far command right after is clamped, not pulled toward the last one.
+    far = torch.tensor([[1.0, -1.0, 0.05, -1.5, 0.0, 0.5, 0.0, 0.2]])
+    torch.testing.assert_close(step.action(far), KADPActionSafetyProcessorStep(**step.get_config()).action(far))
+    assert step.action(far)[0, 0] == 1.0 and step.action(far)[0, 7] == 0.0
+    # A lone non-finite command has nothing safe to stand for it: refused, not replaced by a jump.
+    with pytest.raises(ValueError, match="non-finite"):
+        step.action(torch.tensor([[float("nan")] * 8]))
+    with pytest.raises(ValueError, match="8"):
         step.action(torch.zeros(1, 7))
 
 
-def test_safety_step_rate_limits_consecutive_commands(panda):
-    max_step = [0.1] * 7
+def test_safety_step_rate_limits_and_holds_along_a_chunk(panda):
     step = KADPActionSafetyProcessorStep(
-        lower=list(panda.lower), upper=list(panda.upper), home=list(panda.home), max_step=max_step
+        lower=list(panda.lower), upper=list(panda.upper), home=list(panda.home), max_step=[0.1] * 7
     )
-    first = step.action(torch.tensor([[0.0, 0.0, 0.0, -1.5, 0.0, 0.5, 0.0, 0.0]]))
-    assert first[0, 0] == 0.0 and first[0, 3] == -1.5  # nothing to limit against yet
-    jump = step.action(torch.tensor([[1.0, -1.0, 0.05, -1.5, 0.0, 0.5, 0.0, 1.0]]))
-    torch.testing.assert_close(jump[0, :3], torch.tensor([0.1, -0.1, 0.05]))
-    assert jump[0, 7] == 1.0  # the gripper is binary, not rate-limited
-    step.reset()  # a new episode: nothing to limit against
-    torch.testing.assert_close(step.action(torch.tensor([[1.0, -1.0, 0.05, -1.5, 0.0, 0.5, 0.0, 1.0]]))[0, 0],
-                               torch.tensor(1.0))
+    chunk = torch.zeros(1, 3, 8)
+    chunk[0, :, 3] = -1.5
+    chunk[0, 1, :3] = torch.tensor([1.0, -1.0, 0.05])
+    chunk[0, 2, 0] = float("nan")
+    chunk[0, 2, 7] = float("nan")
+    chunk[0, 1, 7] = 1.0
+    safe = step.action(chunk)
+    torch.testing.assert_close(safe[0, 1, :3], torch.tensor([0.1, -0.1, 0.05]))  # limited against step 0
+    assert safe[0, 2, 0] == safe[0, 1, 0]  # non-finite: holds the step before
+    assert safe[0, 2, 7] == 1.0  # the gripper too
     with pytest.raises(ValueError, match="max_step"):
         KADPActionSafetyProcessorStep(lower=[0.0], upper=[1.0], home=[0.5], max_step=[0.0])
 

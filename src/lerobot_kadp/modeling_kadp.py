@@ -60,7 +60,7 @@ from lerobot_kadp.arm_features import (
 )
 from lerobot_kadp.arm_representation import NodeRepresentation
 from lerobot_kadp.chunk_metrics import ChunkMetrics
-from lerobot_kadp.command_limits import limit_chunk
+from lerobot_kadp.command_limits import safe_joint_chunk
 from lerobot_kadp.ema import update_ema, window_decay
 from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.kinematic_diffusion import KinematicDiffusion
@@ -179,6 +179,8 @@ class KADPPolicy(PreTrainedPolicy):
         self.last_ik_error_mm_per_sample: Tensor | None = None
         self.chunk_metrics = ChunkMetrics()
         self._max_step = torch.as_tensor(config.max_joint_step(self.robot.velocity_limits), dtype=torch.float32)
+        self._lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
+        self._upper = torch.as_tensor(self.robot.upper, dtype=torch.float32)
         self._traced_networks: dict[int, TracedInference] = {}
         self._queues: dict[str, deque] = {}
         self.reset()
@@ -260,8 +262,7 @@ class KADPPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """One action (B, 8) for the current step, from a queue refilled every ``n_action_steps``.
 
-        The chunk starts at the oldest observation step (as in LeRobot's diffusion policy),
-        so the action of the current step is index ``n_obs_steps - 1``.
+        The queue holds exactly what :meth:`predict_action_chunk` returned, executed in order.
         """
         batch = {k: v for k, v in batch.items() if k != ACTION}
         if ARM_FEATURES_KEY not in batch or CLOUD_FEATURES_KEY not in batch:
@@ -275,19 +276,22 @@ class KADPPolicy(PreTrainedPolicy):
             keys = (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY)
             stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in keys}
             chunk = self.predict_action_chunk(stacked, noise=noise)
-            start = self.config.n_obs_steps - 1
-            self._queues[ACTION].extend(chunk[:, start : start + self.config.n_action_steps].transpose(0, 1))
+            self._queues[ACTION].extend(chunk.transpose(0, 1))
         return self._queues[ACTION].popleft()
 
     @torch.no_grad()
     def predict_action_chunk(
         self, batch: dict[str, Tensor], noise: Tensor | None = None, generator: torch.Generator | None = None
     ) -> Tensor:
-        """Actions (B, horizon, J + 1): IK joints (finite, inside limits) and gripper 0 / 1.
+        """The ``n_action_steps`` actions (B, n_action_steps, J + 1) to execute from the current step on.
 
-        From the current step (index ``n_obs_steps - 1``) on, each joint command moves at
-        most one control period's worth of the arm's speed limit from the one before, the
-        first from the robot's current joints.
+        As LeRobot's own diffusion policy, the predicted horizon starts at the oldest
+        observation step and the executable actions are its steps ``n_obs_steps - 1`` on.
+        Each is IK joints and a gripper command 0 / 1, finite and inside the limits, and
+        each joint command moves at most one control period's worth of the arm's speed
+        limit from the one before, the first from the robot's current joints
+        (:func:`~lerobot_kadp.command_limits.safe_joint_chunk`, the rule the output safety
+        step applies too).
 
         Observations are (B, T_o, ...) or, for a single step, (B, ...) (repeated). The IK
         warm start is the latest observed configuration. ``noise`` (see
@@ -311,18 +315,19 @@ class KADPPolicy(PreTrainedPolicy):
             sample = self._sample_plain(unet, tokens, noise)
             decoded = self.representation.decode(sample[..., :-1], current)
             arm, gripper, ik_error_m = decoded.joints, sample[..., -1:], decoded.ik_error
-        lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
-        upper = torch.as_tensor(self.robot.upper, dtype=torch.float32)
-        arm = torch.nan_to_num(arm.float(), nan=0.0)
-        # The chunk's current step starts from the robot's joints and moves within the speed limits.
-        arm = limit_chunk(arm, torch.as_tensor(current, dtype=torch.float32), self.config.n_obs_steps - 1, self._max_step)
-        arm = torch.clamp(arm, lower, upper)
+        start = self.config.n_obs_steps - 1
+        executed = slice(start, start + self.config.n_action_steps)
+        arm = safe_joint_chunk(
+            arm[:, executed].float(), self._lower, self._upper, self._max_step,
+            reference=torch.as_tensor(current, dtype=torch.float32),
+        )
+        gripper = gripper_channel_to_command(gripper[:, executed])
         if ik_error_m is None:
             self.last_ik_error_mm_per_sample, self.last_ik_error_mm = None, None
         else:
             self.last_ik_error_mm_per_sample = ik_error_m * 1000.0
             self.last_ik_error_mm = float(self.last_ik_error_mm_per_sample.mean())
-        actions = torch.cat([arm, gripper_channel_to_command(gripper)], dim=-1).to(device=joints.device)
+        actions = torch.cat([arm, gripper], dim=-1).to(device=joints.device)
         errors = None if self.last_ik_error_mm_per_sample is None else self.last_ik_error_mm_per_sample.numpy()
         self.chunk_metrics.record(time.perf_counter() - start_time, errors)
         return actions

@@ -8,8 +8,9 @@ LeRobot's normaliser stays identity, because per-feature dataset statistics woul
 the point cloud and the nodes in different frames.
 
 Output: a safety step (:class:`KADPActionSafetyProcessorStep`) that every command
-crosses before it reaches a robot (finite, inside the limits, rate-limited against the
-previous command), then the move back to the CPU. Turning nodes into joints happens in
+crosses before it reaches a robot (finite, inside the limits, a chunk rate-limited along
+its steps; it remembers nothing between calls, so nothing crosses from one episode to
+the next), then the move back to the CPU. Turning nodes into joints happens in
 the policy, not here: the kinematically constrained reverse process solves the IK at
 every denoising step and keeps the joint-space iterate, and it warm-starts from the
 robot's current joints, which a LeRobot postprocessor (it sees only the action) does not
@@ -46,7 +47,7 @@ from lerobot_kadp.arm_features import (
     ArmFeatureEncoder,
     ArmFeatureSettings,
 )
-from lerobot_kadp.command_limits import limit_step
+from lerobot_kadp.command_limits import binary_gripper, safe_joint_chunk
 from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.kinematics import load_robot
 
@@ -149,20 +150,25 @@ class KADPArmFeaturesProcessorStep(ProcessorStep):
 @ProcessorStepRegistry.register(SAFETY_STEP_NAME)
 @dataclass
 class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
-    """Make every action (..., J + 1) safe to send: finite, inside joint limits, rate-limited, binary gripper.
+    """Make every action safe to send: finite, inside joint limits, rate-limited, binary gripper.
 
-    Non-finite joint values are replaced by the last safe action this step emitted for
-    the same batch shape (holding still is the safe answer), else by ``home``; then each
-    joint moves at most ``max_step`` from the last safe action, is clamped to
-    ``[lower, upper]``, and the gripper command becomes 1.0 (close) at or above
-    ``gripper_threshold``, else 0.0 (a NaN gripper keeps its last command, else opens).
-    ``reset()`` forgets the last action (LeRobot calls it between episodes); the policy
-    limits the first command of an episode against the robot's current joints itself.
+    It applies :func:`~lerobot_kadp.command_limits.safe_joint_chunk` and
+    :func:`~lerobot_kadp.command_limits.binary_gripper`, the same rule as the policy, and
+    remembers nothing between calls. LeRobot's evaluation resets the policy between
+    episodes but never the processor pipelines, so a remembered last command would pull
+    the first commands of an episode toward where the previous one ended. The rate limit
+    against the robot's measured joints is the policy's (it has them; this step sees only
+    the action): here a lone action (B, J + 1) is made finite and clamped, and a chunk
+    (B, T, J + 1), as LeRobot's chunk consumers send it, is also rate-limited along T.
+    A non-finite joint holds the chunk's previous step; with no previous step it is
+    refused with ``ValueError`` (no command is the safe answer); a non-finite gripper
+    command keeps the previous step's, else opens.
 
     Attributes:
-        lower, upper, home: joint limits and fallback configuration (radians), one value per joint.
-        max_step: largest change per joint between consecutive commands (radians); empty
-            means no rate limit (checkpoints saved before it existed).
+        lower, upper: joint limits (radians), one value per joint.
+        home: the arm's home configuration; kept for the checkpoint's record of the robot.
+        max_step: largest change per joint between consecutive steps of a chunk (radians);
+            empty means no rate limit (checkpoints saved before it existed).
         gripper_threshold: close at or above this command.
     """
 
@@ -179,33 +185,23 @@ class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
             raise ValueError(f"joint limits need lower < upper, got {self.lower} and {self.upper}")
         if self.max_step and (len(self.max_step) != len(self.lower) or any(not s > 0 for s in self.max_step)):
             raise ValueError(f"max_step needs one positive value per joint, got {self.max_step}")
-        self._last: torch.Tensor | None = None
 
     def action(self, action: PolicyAction) -> PolicyAction:
         num_joints = len(self.lower)
-        if action.shape[-1] != num_joints + 1:
-            raise ValueError(f"KADP actions have {num_joints} joints + gripper = {num_joints + 1} values, got shape {tuple(action.shape)}")
-        action = action.float()
-        lower = torch.as_tensor(self.lower, dtype=action.dtype, device=action.device)
-        upper = torch.as_tensor(self.upper, dtype=action.dtype, device=action.device)
-        if self._last is not None and self._last.shape == action.shape:
-            fallback = self._last.to(action.device)
-        else:
-            home = torch.as_tensor(self.home, dtype=action.dtype, device=action.device)
-            fallback = torch.cat([home, home.new_zeros(1)]).expand_as(action)
-        safe = torch.where(torch.isfinite(action), action, fallback)
-        joints = safe[..., :num_joints]
-        if self.max_step and self._last is not None and self._last.shape == action.shape:
-            max_step = torch.as_tensor(self.max_step, dtype=action.dtype, device=action.device)
-            joints = limit_step(joints, fallback[..., :num_joints], max_step)
-        joints = torch.maximum(torch.minimum(joints, upper), lower)
-        gripper = (safe[..., num_joints:] >= self.gripper_threshold).to(action.dtype)
-        result = torch.cat([joints, gripper], dim=-1)
-        self._last = result.detach().clone()
-        return result
-
-    def reset(self) -> None:
-        self._last = None
+        if action.shape[-1] != num_joints + 1 or action.ndim not in (2, 3):
+            raise ValueError(
+                f"KADP actions are (B, {num_joints + 1}) or (B, T, {num_joints + 1}): {num_joints} joints + gripper; "
+                f"got shape {tuple(action.shape)}"
+            )
+        chunk = action.float() if action.ndim == 3 else action.float().unsqueeze(1)
+        joints = safe_joint_chunk(
+            chunk[..., :num_joints],
+            torch.as_tensor(self.lower, dtype=chunk.dtype),
+            torch.as_tensor(self.upper, dtype=chunk.dtype),
+            torch.as_tensor(self.max_step, dtype=chunk.dtype) if self.max_step else None,
+        )
+        result = torch.cat([joints, binary_gripper(chunk[..., num_joints:], self.gripper_threshold)], dim=-1)
+        return result if action.ndim == 3 else result.squeeze(1)
 
     def get_config(self) -> dict[str, Any]:
         return {

@@ -11,7 +11,15 @@ fixes all three angles. The plan is therefore written as orientations of link 3:
   point in that tilted direction rather than the cap's centre);
 - the press itself is a rotation of that pose about the shoulder, about the axis
   perpendicular to both the ray and the press axis, which moves the contact point along
-  the press axis: ``APPROACH`` before the face, then ``press_depth`` past it, and back.
+  the press axis: ``APPROACH`` before the face, then ``press_depth`` past it, where the
+  elbow holds (``retreat=True`` backs it out again afterwards).
+
+Why the default demonstration does not back out: success is decided at the press, and
+the episode ends there. A retreat retraces the approach through the same arm poses in
+the opposite direction, so that near the button's face the recorded observations of
+"going in" and "coming out" differ only in their direction of motion, and a policy
+trained on both learnt to stall short of the face (``examples/results/``,
+``push_button_elbow_diagnosis.md``).
 
 Each orientation is solved with mink (FrameTask on link 3, joints 4-7 frozen as an equality
 constraint) on the policy's kinematic model, warm-started along the path, and executed
@@ -39,6 +47,7 @@ DEFAULT_PRESS_DEPTH = 0.0125  # past the face: between the threshold and the end
 MAX_OVERPRESS = 0.005  # deepest allowed command past the end stop (the housing is 10 mm behind)
 PRESS_SECONDS = 1.6
 HOLD_STEPS = 4
+PRESSED_HOLD_STEPS = 12  # without a retreat: how long the demonstration keeps pressing
 RETREAT_SECONDS = 1.2
 ACTIVE_JOINTS = 3
 LEAD_ANGLE = np.deg2rad(25.0)  # IK seed only: joint 1 = button azimuth - 180 deg + this, roughly
@@ -76,14 +85,19 @@ class PushButtonElbowExpert(ScriptedExpert):
         press_depth: how far past the button's rest face the elbow's contact point is
             driven (m). The default presses past ``PRESS_THRESHOLD`` short of the end stop;
             smaller values give touches that must not count (used by the tests).
+        retreat: after the press, back the elbow out to the start of the stroke instead
+            of holding the press (see the module docstring for why holding is the default).
     """
 
-    def __init__(self, planner: ArmPlanner | None = None, press_depth: float = DEFAULT_PRESS_DEPTH) -> None:
+    def __init__(
+        self, planner: ArmPlanner | None = None, press_depth: float = DEFAULT_PRESS_DEPTH, retreat: bool = False
+    ) -> None:
         super().__init__(planner)
         deepest = BUTTON_TRAVEL_MAX + MAX_OVERPRESS
         if not 0.0 <= press_depth <= deepest:
             raise ValueError(f"press_depth must be in [0, {deepest}] m, got {press_depth}")
         self.press_depth = press_depth
+        self.retreat = retreat
         model = self.planner.model
         self._configuration = mink.Configuration(model)
         self._elbow_task = mink.FrameTask(ELBOW_BODY, "body", position_cost=1.0, orientation_cost=1.0, lm_damping=1e-3)
@@ -154,6 +168,9 @@ class PushButtonElbowExpert(ScriptedExpert):
         q_start = self.solve_elbow(self.elbow_rotation(face, axis, shoulder, -APPROACH), shoulder, guess)
         q = plan.add(planner.joint_move(home, q_start, minimum_seconds=2.0), GRIPPER_OPEN_COMMAND)
         q = plan.add(self.stroke_path(env, q, -APPROACH, self.press_depth, PRESS_SECONDS), GRIPPER_OPEN_COMMAND)
+        if not self.retreat:
+            plan.hold(q, PRESSED_HOLD_STEPS, GRIPPER_OPEN_COMMAND)
+            return plan.arrays()
         q = plan.hold(q, HOLD_STEPS, GRIPPER_OPEN_COMMAND)
         q = plan.add(self.stroke_path(env, q, self.press_depth, -APPROACH, RETREAT_SECONDS), GRIPPER_OPEN_COMMAND)
         plan.hold(q, 3, GRIPPER_OPEN_COMMAND)
