@@ -30,12 +30,12 @@ VARIANTS: dict[str, list[str]] = {
 
 def _table(results: dict[str, dict]) -> str:
     lines = [
-        "| variant | success | eval episodes | IK error mm (mean) | chunk s (median) | minutes |",
+        "| variant | success | eval episodes | IK error mm (mean, of the prediction) | chunk s (median) | minutes |",
         "|---|---|---|---|---|---|",
     ]
     for name, result in results.items():
         metrics = result.get("chunk_metrics") or {}
-        error = metrics.get("ik_error_mm_mean")
+        error = metrics.get("prediction_ik_error_mm_mean")
         lines.append(
             f"| {name} | {result['success_rate_percent']:.0f}% | {result['eval_episodes']} | "
             f"{'-' if error is None else f'{error:.3g}'} | {metrics.get('inference_s_per_chunk_median', float('nan')):.3f} | "

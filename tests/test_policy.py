@@ -204,22 +204,25 @@ def test_predict_action_chunk_is_safe_and_kinematically_consistent(policy, panda
     policy.eval()
     actions = policy.predict_action_chunk(observation(panda), generator=torch.Generator().manual_seed(0))
     assert_safe_actions(actions, panda)
-    assert policy.last_ik_error_mm is not None
-    assert policy.last_ik_error_mm_per_sample.shape == (BATCH,)
-    assert policy.last_ik_error_mm < 1.0  # < 1e-3 m: the nodes are FK of the joints
+    assert policy.last_command_ik_error_mm.shape == policy.last_prediction_ik_error_mm.shape == (BATCH,)
+    assert policy.last_command_ik_error_mm.max() < 1.0  # < 1e-3 m: the nodes are FK of the joints
+    # Random weights predict nodes no configuration has: the paper's IK error says so.
+    assert policy.last_prediction_ik_error_mm.min() > 1.0
 
 
 def test_without_constraints_the_ik_error_is_reported_and_actions_stay_safe(panda):
     policy = make_policy(kinematic_constraints=False).eval()
     actions = policy.predict_action_chunk(observation(panda), generator=torch.Generator().manual_seed(0))
     assert_safe_actions(actions, panda)
-    assert policy.last_ik_error_mm > 1.0  # random nodes are not a configuration
+    assert policy.last_prediction_ik_error_mm.min() > 1.0  # random nodes are not a configuration
+    # Without constraints the commands are the IK of the prediction itself: the two figures agree.
+    torch.testing.assert_close(policy.last_command_ik_error_mm, policy.last_prediction_ik_error_mm)
 
 
 def test_joint_space_baseline_samples_safe_actions(panda):
     policy = make_policy(action_space="joint").eval()
     assert_safe_actions(policy.predict_action_chunk(observation(panda)), panda)
-    assert policy.last_ik_error_mm is None  # joint space needs no IK
+    assert policy.last_prediction_ik_error_mm is None and policy.last_command_ik_error_mm is None  # no IK
 
 
 @pytest.mark.parametrize("action_space", ["ee", "erj"])
@@ -227,8 +230,8 @@ def test_end_effector_baselines_solve_ik_to_safe_joints(panda, action_space):
     policy = make_policy(action_space=action_space).eval()
     actions = policy.predict_action_chunk(observation(panda), generator=torch.Generator().manual_seed(0))
     assert_safe_actions(actions, panda)
-    assert policy.last_ik_error_mm_per_sample.shape == (BATCH,)
-    assert np.isfinite(policy.last_ik_error_mm) and policy.last_ik_error_mm >= 0.0
+    errors = policy.last_prediction_ik_error_mm
+    assert errors.shape == (BATCH,) and torch.isfinite(errors).all() and (errors >= 0.0).all()
 
 
 def test_chunk_metrics_are_recorded_and_logged_when_evaluation_ends(panda, caplog):
@@ -237,7 +240,8 @@ def test_chunk_metrics_are_recorded_and_logged_when_evaluation_ends(panda, caplo
         policy.predict_action_chunk(observation(panda, seed), generator=torch.Generator().manual_seed(seed))
     summary = policy.chunk_metrics.summary()
     assert summary["chunks"] == 2
-    assert summary["ik_error_mm_mean"] > 1.0 and summary["inference_s_per_chunk_median"] > 0.0
+    assert summary["prediction_ik_error_mm_mean"] > 1.0 and summary["inference_s_per_chunk_median"] > 0.0
+    assert summary["command_ik_error_mm_mean"] == pytest.approx(summary["prediction_ik_error_mm_mean"])
     with caplog.at_level("INFO", logger="lerobot_kadp.chunk_metrics"):
         policy.train(False)  # what lerobot-eval does once every episode has run
     line = next(r.getMessage() for r in caplog.records if "chunk metrics" in r.getMessage())
@@ -343,8 +347,12 @@ def test_config_rejects_bad_settings():
         KADPConfig(device="cpu", action_space="cartesian")
     with pytest.raises(ValueError, match="redundant_joint"):
         KADPConfig(device="cpu", action_space="erj", redundant_joint=8)
-    with pytest.raises(ValueError, match="node3"):
-        KADPConfig(device="cpu", nodes="node3", forward_map="mlp")
+    # The paper's node ablations run without constraints, which their nodes cannot carry.
+    assert KADPConfig(device="cpu").kinematic_constraints is True
+    for nodes in ("node5", "node3"):
+        assert KADPConfig(device="cpu", nodes=nodes).kinematic_constraints is False
+        with pytest.raises(ValueError, match=rf"{nodes}.*kinematic_constraints=false"):
+            KADPConfig(device="cpu", nodes=nodes, kinematic_constraints=True)
     with pytest.raises(ValueError, match="horizon"):
         KADPConfig(device="cpu", horizon=6)
     with pytest.raises(ValueError, match="encoder_points"):
@@ -528,9 +536,9 @@ def test_every_variant_trains_and_evaluates_through_the_clis(tmp_path, cli_datas
     metrics = json.loads(log.split("chunk metrics: ", 1)[1].splitlines()[0])
     assert metrics["chunks"] >= 3 and metrics["inference_s_per_chunk_median"] > 0  # 12 steps, 4 per chunk
     if value == "joint":
-        assert metrics["ik_error_mm_mean"] is None
+        assert metrics["prediction_ik_error_mm_mean"] is None and metrics["command_ik_error_mm_mean"] is None
     else:
-        assert metrics["ik_error_mm_mean"] >= 0.0
+        assert metrics["prediction_ik_error_mm_mean"] >= metrics["command_ik_error_mm_mean"] >= 0.0
 
 
 def test_hub_upload_folder_holds_everything_from_pretrained_needs(tmp_path, monkeypatch, panda):

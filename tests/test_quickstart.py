@@ -18,7 +18,7 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     assert result["task"] == "PickCube-v0" and result["eval_episodes"] == 1
     assert 0.0 <= result["success_rate_percent"] <= 100.0
     assert result["video"].endswith(".mp4")
-    assert result["chunk_metrics"]["chunks"] >= 1 and result["chunk_metrics"]["ik_error_mm_mean"] < 1.0
+    assert result["chunk_metrics"]["chunks"] >= 1 and result["chunk_metrics"]["command_ik_error_mm_mean"] < 1.0
     assert json.loads((out / "result.json").read_text()) == result
     model = out / "train" / "checkpoints" / "last" / "pretrained_model"
     assert (model / "model.safetensors").is_file()

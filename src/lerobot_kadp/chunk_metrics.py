@@ -19,39 +19,53 @@ logger = logging.getLogger(__name__)
 class ChunkMetrics:
     """Running record of predicted chunks.
 
+    Two IK errors, one value each per generated chunk (per batch element), in mm; both
+    empty for joint space, which needs no IK:
+
     Attributes:
-        ik_error_mm: one value per generated chunk (per batch element): mean distance,
-            in mm, between the generated points and FK of the joints IK solved from
-            them. Empty for joint space, which needs no IK.
+        prediction_ik_error_mm: mean distance between the network's final predicted points
+            and FK of the joints IK solved from them: the paper's IK error, how far the
+            prediction is from anything the arm can do.
+        command_ik_error_mm: the same between the points the chunk lands on and FK of the
+            joints commanded. With kinematic constraints those points are FK of a
+            configuration, so this is near 0 by construction; without, it equals the first.
         inference_s: seconds per ``predict_action_chunk`` call (a whole batch: with
             lerobot-eval's vectorised envs, one call serves every env).
     """
 
-    ik_error_mm: list[float] = field(default_factory=list)
+    prediction_ik_error_mm: list[float] = field(default_factory=list)
+    command_ik_error_mm: list[float] = field(default_factory=list)
     inference_s: list[float] = field(default_factory=list)
 
-    def record(self, seconds: float, ik_error_mm: np.ndarray | None) -> None:
+    def record(
+        self, seconds: float, prediction_ik_error_mm: np.ndarray | None = None, command_ik_error_mm: np.ndarray | None = None
+    ) -> None:
         self.inference_s.append(float(seconds))
-        if ik_error_mm is not None:
-            self.ik_error_mm.extend(float(x) for x in np.ravel(ik_error_mm))
+        if prediction_ik_error_mm is not None:
+            self.prediction_ik_error_mm.extend(float(x) for x in np.ravel(prediction_ik_error_mm))
+        if command_ik_error_mm is not None:
+            self.command_ik_error_mm.extend(float(x) for x in np.ravel(command_ik_error_mm))
 
     def __len__(self) -> int:
         return len(self.inference_s)
 
     def summary(self) -> dict[str, float | int | None]:
-        """Medians for time (noisy machines), means and p95 for the IK error (the paper's figure)."""
-        errors = np.asarray(self.ik_error_mm, dtype=np.float64)
+        """Medians for time (noisy machines), means and p95 for the IK errors (the paper's figure)."""
         times = np.asarray(self.inference_s, dtype=np.float64)
+        figures: dict[str, float | int | None] = {"chunks": int(len(times))}
+        for name in ("prediction_ik_error_mm", "command_ik_error_mm"):
+            errors = np.asarray(getattr(self, name), dtype=np.float64)
+            figures[f"{name}_mean"] = float(errors.mean()) if errors.size else None
+            figures[f"{name}_p95"] = float(np.percentile(errors, 95)) if errors.size else None
         return {
-            "chunks": int(len(times)),
-            "ik_error_mm_mean": float(errors.mean()) if errors.size else None,
-            "ik_error_mm_p95": float(np.percentile(errors, 95)) if errors.size else None,
+            **figures,
             "inference_s_per_chunk_median": float(np.median(times)) if times.size else None,
             "inference_s_per_chunk_p95": float(np.percentile(times, 95)) if times.size else None,
         }
 
     def clear(self) -> None:
-        self.ik_error_mm.clear()
+        self.prediction_ik_error_mm.clear()
+        self.command_ik_error_mm.clear()
         self.inference_s.clear()
 
     def log_and_clear(self, policy_name: str) -> dict[str, float | int | None] | None:

@@ -73,6 +73,9 @@ class KADPConfig(PreTrainedConfig):
             line), and fixing joint 1 picks one point on it.
         kinematic_constraints: node space only; noise in joint space mapped through FK
             (Section IV-B). False is the paper's "w/o KC" ablation: plain node diffusion.
+            Unset, it is on for node sets that determine the configuration (``node8``) and
+            off for the others (``node5``, ``node3``: the paper's protocol); True with
+            those is refused, because their IK has no unique answer.
         forward_map: F_ik(A_0) used by the constrained forward process during training:
             ``exact`` takes the dataset's own action joints (A_0 = FK(q) exactly), ``mlp``
             the paper's frozen IK-MLP, fitted on the first training step and stored in the
@@ -120,7 +123,7 @@ class KADPConfig(PreTrainedConfig):
 
     action_space: str = "node"
     redundant_joint: int = 1
-    kinematic_constraints: bool = True
+    kinematic_constraints: bool | None = None
     forward_map: str = "exact"
     ik_node_weights: list[float] | None = None
     intermediate_ik_iterations: int = 1
@@ -185,14 +188,18 @@ class KADPConfig(PreTrainedConfig):
             raise ValueError(
                 f"redundant_joint is a 1-based joint number in [1, {self.num_joints}], got {self.redundant_joint}"
             )
+        determining = get_description(self.robot).determining_node_sets
+        if self.kinematic_constraints is None:
+            self.kinematic_constraints = self.nodes in determining
+        elif self.kinematic_constraints and self.nodes not in determining and self.action_space == "node":
+            raise ValueError(
+                f"kinematic_constraints=True needs nodes that determine the arm's configuration "
+                f"({list(determining)} for {self.robot!r}); {self.nodes!r} does not, so the IK at every "
+                f"denoising step has no unique answer (the paper runs {self.nodes} without constraints). "
+                f"Pass --policy.kinematic_constraints=false, or leave it unset for that default."
+            )
         if self.forward_map not in FORWARD_MAPS:
             raise ValueError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
-        if self.forward_map == "mlp" and self.nodes == "node3":
-            raise ValueError(
-                "forward_map='mlp' needs nodes that determine the configuration; node3 does not "
-                "(the paper runs node3 without kinematic constraints). Use forward_map='exact' "
-                "or kinematic_constraints=False."
-            )
         if self.prediction_type != "sample":
             raise ValueError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
         if self.preset not in PRESETS:

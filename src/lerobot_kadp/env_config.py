@@ -8,8 +8,11 @@ policy trained on recorded demonstrations reads the simulator's observations unc
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
+from typing import Any
 
+import gymnasium as gym
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
@@ -23,6 +26,18 @@ def known_tasks() -> list[str]:
     from gym_kadp import TASKS
 
     return sorted(TASKS)
+
+
+def make_task_env(gym_id: str, kwargs: dict[str, Any]) -> gym.Env:
+    """``gym.make(gym_id, **kwargs)`` after importing ``gym_kadp``, which registers the tasks.
+
+    LeRobot's async vector envs build each env in a fresh ``forkserver`` worker process,
+    where nothing has imported ``gym_kadp`` yet; a module-level function (picklable, unlike
+    a closure over the config) that imports it first works in any process.
+    """
+    import gym_kadp  # noqa: F401
+
+    return gym.make(gym_id, **kwargs)
 
 
 @EnvConfig.register_subclass(ENV_TYPE)
@@ -81,6 +96,24 @@ class KADPEnvConfig(EnvConfig):
                     type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
                 )
                 self.features_map[key] = f"{OBS_IMAGES}.{camera}"
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """{"kadp": {0: vector env of ``n_envs`` copies of the task}}, as LeRobot's base class builds it.
+
+        The difference: every copy is built by :func:`make_task_env`, so async workers
+        register the tasks themselves. Sub-envs autoreset in the same step (LeRobot's
+        rollout freezes finished ones and reads ``final_info``).
+        """
+        factory = functools.partial(
+            make_task_env, self.gym_id, {"disable_env_checker": self.disable_env_checker, **self.gym_kwargs}
+        )
+        if use_async_envs and n_envs > 1:
+            vector = gym.vector.AsyncVectorEnv(
+                [factory] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, context="forkserver"
+            )
+        else:
+            vector = gym.vector.SyncVectorEnv([factory] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        return {self.type: {0: vector}}
 
     @property
     def gym_kwargs(self) -> dict:

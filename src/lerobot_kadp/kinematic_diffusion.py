@@ -39,12 +39,18 @@ class SampleResult:
     Attributes:
         nodes: generated nodes, normalised, (B, T, N, 3) (the network's final prediction).
         joints: joint commands from IK of those nodes, radians, (B, T, J).
-        ik_error: mean per-node distance between ``nodes`` and FK(``joints``), metres, (B,).
+        ik_error: mean per-node distance between ``nodes`` and FK(``joints``), metres, (B,):
+            how far the commands are from the nodes the chunk lands on (near 0 with
+            constraints, by construction).
+        prediction_ik_error: the same for the IK of the network's last prediction A0_hat,
+            metres, (B,): the paper's IK error, how far the network's nodes are from any
+            configuration (equal to ``ik_error`` without constraints, where they coincide).
     """
 
     nodes: torch.Tensor
     joints: torch.Tensor
     ik_error: torch.Tensor
+    prediction_ik_error: torch.Tensor
 
 
 class KinematicDiffusion:
@@ -143,7 +149,7 @@ class KinematicDiffusion:
         scheduler.set_timesteps(self.num_inference_steps)
         q_init: np.ndarray = current_joints
         chain = True
-        prediction = None
+        prediction_residual = None
         last = len(scheduler.timesteps) - 1
         for index, t in enumerate(scheduler.timesteps):
             nodes_t = self.nodes_of(sample) if self.constrained else sample
@@ -151,7 +157,9 @@ class KinematicDiffusion:
             prediction = denoise(nodes_t, timesteps)
             if self.constrained:
                 cap = None if index == last else self.intermediate_ik_iterations
-                q_hat, _ = self._solve_ik(prediction, q_init, chain=chain, max_iterations=cap)
+                q_hat, residual = self._solve_ik(prediction, q_init, chain=chain, max_iterations=cap)
+                if index == last:
+                    prediction_residual = residual
                 q_init, chain = q_hat, False
                 u0_hat = self.joints.normalize(torch.as_tensor(q_hat, dtype=torch.float32))
                 sample = scheduler.step(u0_hat, t, sample).prev_sample
@@ -165,8 +173,11 @@ class KinematicDiffusion:
         else:
             final_nodes = sample
         q_final, residual = self._solve_ik(final_nodes, q_init, chain=chain)
+        if prediction_residual is None:
+            prediction_residual = residual
         return SampleResult(
             nodes=final_nodes,
             joints=torch.as_tensor(q_final, dtype=torch.float32),
             ik_error=torch.as_tensor(residual.mean(axis=-1), dtype=torch.float32),
+            prediction_ik_error=torch.as_tensor(prediction_residual.mean(axis=-1), dtype=torch.float32),
         )

@@ -175,8 +175,9 @@ class KADPPolicy(PreTrainedPolicy):
             self.ik_mlp = IKMLP.for_robot(self.robot, config.ik_mlp_hidden_dim)
             self.ik_mlp.requires_grad_(False)
             self.register_buffer("ik_mlp_fitted", torch.zeros((), dtype=torch.bool))
-        self.last_ik_error_mm: float | None = None
-        self.last_ik_error_mm_per_sample: Tensor | None = None
+        # The last chunk's two IK errors, mm per batch element (None in joint space); see ChunkMetrics.
+        self.last_prediction_ik_error_mm: Tensor | None = None
+        self.last_command_ik_error_mm: Tensor | None = None
         self.chunk_metrics = ChunkMetrics()
         self._max_step = torch.as_tensor(config.max_joint_step(self.robot.velocity_limits), dtype=torch.float32)
         self._lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
@@ -310,11 +311,13 @@ class KADPPolicy(PreTrainedPolicy):
         current = joints[:, -1].detach().cpu().double().numpy()
         current = np.clip(current, self.robot.lower, self.robot.upper)
         if self.config.action_space == "node":
-            arm, gripper, ik_error_m = self._sample_node_space(unet, tokens, noise, current)
+            arm, gripper, command_error_m, prediction_error_m = self._sample_node_space(unet, tokens, noise, current)
         else:
             sample = self._sample_plain(unet, tokens, noise)
             decoded = self.representation.decode(sample[..., :-1], current)
-            arm, gripper, ik_error_m = decoded.joints, sample[..., -1:], decoded.ik_error
+            # A pose's IK is both: the commands land where the prediction's IK put them.
+            arm, gripper = decoded.joints, sample[..., -1:]
+            command_error_m = prediction_error_m = decoded.ik_error
         start = self.config.n_obs_steps - 1
         executed = slice(start, start + self.config.n_action_steps)
         arm = safe_joint_chunk(
@@ -322,14 +325,13 @@ class KADPPolicy(PreTrainedPolicy):
             reference=torch.as_tensor(current, dtype=torch.float32),
         )
         gripper = gripper_channel_to_command(gripper[:, executed])
-        if ik_error_m is None:
-            self.last_ik_error_mm_per_sample, self.last_ik_error_mm = None, None
-        else:
-            self.last_ik_error_mm_per_sample = ik_error_m * 1000.0
-            self.last_ik_error_mm = float(self.last_ik_error_mm_per_sample.mean())
+        to_mm = lambda error: None if error is None else error * 1000.0  # noqa: E731
+        self.last_command_ik_error_mm, self.last_prediction_ik_error_mm = to_mm(command_error_m), to_mm(prediction_error_m)
         actions = torch.cat([arm, gripper], dim=-1).to(device=joints.device)
-        errors = None if self.last_ik_error_mm_per_sample is None else self.last_ik_error_mm_per_sample.numpy()
-        self.chunk_metrics.record(time.perf_counter() - start_time, errors)
+        self.chunk_metrics.record(
+            time.perf_counter() - start_time,
+            *(None if e is None else e.numpy() for e in (self.last_prediction_ik_error_mm, self.last_command_ik_error_mm)),
+        )
         return actions
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
@@ -454,15 +456,18 @@ class KADPPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ sampling
     def _sample_node_space(
         self, unet: UNetCall, tokens: Tensor, noise: Tensor, current: np.ndarray
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """Algorithm 2 for the nodes, the gripper channel alongside; returns (joints, channel, IK error m)."""
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Algorithm 2 for the nodes, the gripper channel alongside.
+
+        Returns (joints, channel, command IK error m, prediction IK error m); see ChunkMetrics.
+        """
         inner_shape = self.diffusion.noise_shape(noise.shape[0], self.config.horizon)
         node_noise = noise[..., :-1].reshape(inner_shape)
         denoiser = _GripperRidingDenoiser(
             unet, tokens, noise[..., -1:], self.diffusion.sample_scheduler, self.config.num_inference_steps
         )
         result = self.diffusion.sample(denoiser, current, self.config.horizon, noise=node_noise)
-        return result.joints, denoiser.gripper, result.ik_error
+        return result.joints, denoiser.gripper, result.ik_error, result.prediction_ik_error
 
     def _sample_plain(self, unet: UNetCall, tokens: Tensor, noise: Tensor) -> Tensor:
         """Plain DDIM in the baselines' space (joint, ee, erj), gripper channel last; returns the sample."""

@@ -83,6 +83,10 @@ class RobotDescription:
         home: a valid default configuration of ``joint_names``.
         velocity_limits: maximum joint speeds in rad/s, for rate-limiting commands.
         node_sets: named tuples of nodes.
+        determining_node_sets: the names of the node sets whose nodes determine the
+            configuration uniquely. Only those can carry the kinematic constraints (noise in
+            joint space, IK back at every denoising step): from the others the IK has no
+            unique answer, and the paper runs them without constraints.
         end_effector: the gripper's frame, for the end-effector baselines; None if the
             arm does not offer them.
     """
@@ -99,8 +103,12 @@ class RobotDescription:
     node_sets: dict[str, tuple[NodeSpec, ...]]
     frozen_joints: dict[str, float] = field(default_factory=dict)
     end_effector: EndEffectorFrame | None = None
+    determining_node_sets: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        unknown = sorted(set(self.determining_node_sets) - set(self.node_sets))
+        if unknown:
+            raise ValueError(f"Robot {self.name!r}: determining_node_sets names unknown node sets {unknown}")
         n = len(self.joint_names)
         if len(self.home) != n or len(self.velocity_limits) != n:
             raise ValueError(

@@ -94,4 +94,5 @@ PANDA = RobotDescription(
         "node5": _node_set("j1", "j4", "j6", "finger_left", "finger_right"),
         "node3": _node_set("j6", "finger_left", "finger_right"),
     },
+    determining_node_sets=("node8",),
 )
