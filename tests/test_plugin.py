@@ -24,7 +24,7 @@ def test_kadp_policy_type_known_after_lerobot_plugin_discovery():
 
 
 def test_config_defaults_follow_the_paper():
-    from lerobot_kadp import KADPConfig
+    from lerobot_kadp.configuration_kadp import KADPConfig
 
     config = KADPConfig(device="cpu")
     assert config.type == "kadp"
@@ -35,7 +35,21 @@ def test_config_defaults_follow_the_paper():
 
 
 def test_config_rejects_unknown_node_set():
-    from lerobot_kadp import KADPConfig
+    from lerobot_kadp.configuration_kadp import KADPConfig
 
     with pytest.raises(ValueError, match="known node sets"):
         KADPConfig(device="cpu", nodes="node4")
+
+
+@pytest.mark.parametrize("module", ["lerobot_kadp.kinematics", "gym_kadp"])
+def test_kinematics_and_task_suite_import_without_lerobot(module):
+    """No side effects: neither LeRobot nor the policy is loaded by the core packages."""
+    script = (
+        f"import sys, {module}\n"
+        "loaded = sorted(m for m in sys.modules if m == 'lerobot' or m.startswith(('lerobot.', 'lerobot_policy_kadp'))"
+        " or m in ('lerobot_kadp.modeling_kadp', 'lerobot_kadp.configuration_kadp', 'lerobot_kadp.processor_kadp'))\n"
+        "print(loaded)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]", done.stdout

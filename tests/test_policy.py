@@ -78,6 +78,8 @@ def test_forward_returns_a_finite_scalar_loss_with_gradients(policy, panda):
     loss, info = policy.forward(training_batch(panda))
     assert loss.ndim == 0 and torch.isfinite(loss)
     assert info["loss"] == pytest.approx(loss.item())
+    assert info["loss_x1000"] == pytest.approx(1000 * loss.item())
+    assert 0.0 < info["node_error_mm"] <= info["node_error_mm_worst"]
     loss.backward()
     for name in ("unet", "observation_encoder.point_encoder", "observation_encoder.state_encoder"):
         grads = [p.grad for n, p in policy.named_parameters() if n.startswith(name)]
@@ -460,7 +462,7 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     log = done.stdout + done.stderr
     losses = [float(part.split(":")[1]) for part in log.split() if part.startswith("loss:")]
     assert len(losses) == 4 and all(np.isfinite(losses)), losses
-    assert "pc_success" in log
+    assert "pc_success" in log and "node_error_mm:" in log
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert (checkpoint / "model.safetensors").is_file()
     assert "kadp_action_safety_processor" in (checkpoint / "policy_postprocessor.json").read_text()

@@ -1,7 +1,10 @@
 """lerobot-kadp: the Kinematics-Aware Diffusion Policy (KADP) as a LeRobot plugin.
 
-Importing this package registers the ``kadp`` policy type and the ``kadp`` env type with
-LeRobot's config registries, which is all LeRobot's plugin discovery needs.
+Importing this package loads nothing heavy: the kinematics core
+(:mod:`lerobot_kadp.kinematics`) and the task suite (``gym_kadp``) work without LeRobot.
+The ``kadp`` policy and env types are registered with LeRobot by the discovery module
+:mod:`lerobot_policy_kadp` (LeRobot's CLIs import it) and by the modules LeRobot's
+factory imports by name (``configuration_kadp``, ``modeling_kadp``, ``processor_kadp``).
 """
 
 import os
@@ -9,10 +12,6 @@ import os
 # Headless rendering (eval videos) needs EGL; it must be chosen before MuJoCo is imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lerobot_kadp.configuration_kadp import KADPConfig  # noqa: E402
-from lerobot_kadp.env_config import KADPEnvConfig  # noqa: E402
-from lerobot_kadp import processor_kadp  # noqa: E402,F401  (registers the output safety step)
-
 __version__ = "0.1.0"
 
-__all__ = ["KADPConfig", "KADPEnvConfig", "__version__"]
+__all__ = ["__version__"]

@@ -359,10 +359,29 @@ class KADPPolicy(PreTrainedPolicy):
             per_sample = (loss * keep).sum(dim=(1, 2)) / (keep.sum(dim=(1, 2)) * loss.shape[-1]).clamp(min=1)
         else:
             per_sample = loss.mean(dim=(1, 2))
+        report = self._training_report(prediction.detach(), target, float(per_sample.mean().detach()))
         if reduction == "none":
-            return per_sample, {"loss": float(per_sample.mean().detach())}
-        mean = per_sample.mean()
-        return mean, {"loss": float(mean.detach())}
+            return per_sample, report
+        return per_sample.mean(), report
+
+    def _training_report(self, prediction: Tensor, target: Tensor, loss: float) -> dict[str, float]:
+        """What lerobot-train logs (it prints every figure with 3 decimals, so each must read well at that).
+
+        ``loss_x1000``: the loss in thousandths (``loss`` alone reads 0.000 once the policy
+        fits at all). In node space also ``node_error_mm``: the mean distance between the
+        predicted clean nodes and the demonstrated ones, in millimetres, over the batch's
+        (random) noise levels; and ``node_error_mm_worst``: the same for the node that is
+        worst on average, which is where a whole-arm task tends to be decided.
+        """
+        report = {"loss": loss, "loss_x1000": loss * 1000.0}
+        if isinstance(self.representation, NodeRepresentation):
+            batch, horizon = prediction.shape[:2]
+            shape = (batch, horizon, self.robot.num_nodes, 3)
+            offsets = (prediction[..., :-1].reshape(shape) - target[..., :-1].reshape(shape)).norm(dim=-1)
+            per_node_mm = offsets.mean(dim=(0, 1)) * float(self.workspace.scale) * 1000.0
+            report["node_error_mm"] = float(per_node_mm.mean())
+            report["node_error_mm_worst"] = float(per_node_mm.max())
+        return report
 
     # ------------------------------------------------------------------ representation
     @staticmethod

@@ -109,8 +109,13 @@ def record(
     max_attempts: int | None = None,
     env_kwargs: dict | None = None,
     progress: bool = True,
+    expert=None,
 ) -> dict:
-    """Record until ``episodes`` successful episodes exist; returns the summary figures."""
+    """Record until ``episodes`` successful episodes exist; returns the summary figures.
+
+    ``expert`` replaces the task's registered scripted expert (e.g. one built with other
+    settings, for an ablation of the demonstrations).
+    """
     import gym_kadp  # noqa: F401  (registers the tasks)
     from gym_kadp.experts.base import run_episode
     from gym_kadp.experts.registry import make_expert
@@ -119,7 +124,7 @@ def record(
         raise RecordingError(f"Unknown task {task!r}; known tasks: {sorted(gym_kadp.TASKS)}")
     if episodes < 1:
         raise RecordingError(f"--episodes must be >= 1, got {episodes}")
-    expert = make_expert(task)
+    expert = expert if expert is not None else make_expert(task)
     settings = RecordingSettings(task, num_points, video, camera, placement, seed_start)
     kwargs = dict(env_kwargs or {})
     kwargs.update(num_points=num_points, pixel_cameras=(camera,))

@@ -1,9 +1,14 @@
 """Discovery entry point for LeRobot.
 
 LeRobot's ``register_third_party_plugins()`` imports every installed distribution whose
-name starts with ``lerobot_policy_`` by that exact name. This module exists only so that
-the import finds something; it imports :mod:`lerobot_kadp`, which registers the ``kadp``
-policy type with LeRobot's config registry.
+name starts with ``lerobot_policy_`` by that exact name. Importing this module registers
+the ``kadp`` policy type, the ``kadp`` env type and KADP's processor steps with LeRobot's
+registries; :mod:`lerobot_kadp` itself stays free of LeRobot, so its kinematics core and
+``gym_kadp`` can be used without it.
 """
 
-import lerobot_kadp  # noqa: F401  (imported for its registration side effect)
+from lerobot_kadp import processor_kadp  # noqa: F401  (registers the processor steps)
+from lerobot_kadp.configuration_kadp import KADPConfig
+from lerobot_kadp.env_config import KADPEnvConfig
+
+__all__ = ["KADPConfig", "KADPEnvConfig"]
