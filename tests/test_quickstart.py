@@ -49,22 +49,23 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     assert again.returncode == 2 and "--overwrite-training" in again.stderr
 
 
-def test_compare_example_tabulates_each_variant_and_skips_finished_ones(tmp_path):
-    import sys
-    from pathlib import Path
-
-    example = Path(__file__).resolve().parents[1] / "examples" / "compare_action_spaces.py"
-    out = tmp_path / "compare"
-    args = (sys.executable, str(example), "--variants", "DP3-Joint", "--episodes", "1", "--steps", "2",
-            "--eval-episodes", "1", "--seed", "4", "--output", str(out))
+def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
+    """kadp-experiment: one cell through the real CLIs, its result file, the report, then a skip."""
+    out = tmp_path / "grid"
+    args = (script("kadp-experiment"), "run", "--output", str(out), "--tasks", "PickCube-v0", "--variants", "DP3-Joint",
+            "--seeds", "4", "--steps", "2", "--episodes", "1", "--eval-episodes", "1", "--no-progress")
     done = run(*args, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    results = json.loads((out / "results.json").read_text())
-    assert list(results) == ["DP3-Joint"]
-    assert results["DP3-Joint"]["policy_args"] == ["--policy.action_space=joint"]
-    assert "| DP3-Joint |" in (out / "results.md").read_text()
-    saved = json.loads((out / "dp3_joint" / "train" / "checkpoints" / "last" / "pretrained_model"
-                        / "train_config.json").read_text())
+    result = json.loads((out / "results" / "PickCube-v0__dp3_joint__seed4.json").read_text())
+    assert result["variant"] == "DP3-Joint" and result["policy_args"] == ["--policy.action_space=joint"]
+    assert result["train_seed"] == 4 and result["steps"] == 2 and result["episodes"] == 1
+    assert len(result["episode_successes"]) == 1 and result["eval_seeds"] == [1000, 1000]
+    assert result["wall_minutes"] > 0 and result["training_samples_per_s"] > 0
+    saved = json.loads((out / "PickCube-v0" / "PickCube-v0__dp3_joint__seed4" / "train" / "checkpoints" / "last"
+                        / "pretrained_model" / "train_config.json").read_text())
     assert saved["seed"] == 4 and saved["steps"] == 2
+    assert "| PickCube-v0 | DP3-Joint |" in (out / "results.md").read_text() and (out / "success.png").is_file()
     again = run(*args, timeout=300)
-    assert again.returncode == 0 and "already done, skipping" in again.stdout
+    assert again.returncode == 0 and "1 of 1 runs already finished; 0 to go" in again.stdout
+    bad = run(script("kadp-experiment"), "run", "--output", str(out), "--tasks", "NoSuchTask-v0")
+    assert bad.returncode == 2 and "unknown tasks" in bad.stderr

@@ -10,6 +10,12 @@
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
 
+Every ``--task`` has a recipe (:mod:`lerobot_kadp.recipes`: demonstrations, steps, learning
+rate, points, batch, evaluation episodes) that the unset options take, so
+``kadp-quickstart --task <Task>`` reproduces that task's published row. ``PickCube5-v0`` and
+``PickCube13-v0`` run PickCube-v0 under the paper's 5- and 13-demonstration protocols,
+evaluated on its 25-position grid.
+
 ``--policy-arg`` passes extra policy flags to lerobot-train (a baseline or an ablation,
 e.g. ``--policy-arg=--policy.action_space=ee``) and ``--data`` shares one set of
 demonstrations between runs, so variants can be compared on the same data.
@@ -24,6 +30,10 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+
+EVAL_SEED = 1000
+"""lerobot-eval's first episode seed; demonstrations are recorded from seed 0, far below."""
 
 
 def _run(command: list[str], log: Path) -> None:
@@ -55,17 +65,29 @@ def _logged_chunk_metrics(log: Path) -> dict | None:
     return json.loads(lines[-1].split(marker, 1)[1]) if lines else None
 
 
+def _episode_successes(info: dict) -> list[bool]:
+    """Per-episode success from lerobot-eval's eval_info.json, in seed order."""
+    return [bool(x) for task in info.get("per_task", []) for x in task.get("metrics", {}).get("successes", [])]
+
+
+def _logged_samples_per_second(log: Path) -> float | None:
+    """The median of lerobot-train's logged ``smp/s`` figures, if it logged any."""
+    values = [float(part.split(":", 1)[1]) for part in log.read_text().split() if part.startswith("smp/s:")]
+    return float(sorted(values)[len(values) // 2]) if values else None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-quickstart", description=__doc__)
-    parser.add_argument("--task", default="PickCube-v0")
-    parser.add_argument("--episodes", type=int, default=20, help="expert demonstrations")
-    parser.add_argument("--num-points", type=int, default=256)
-    parser.add_argument("--steps", type=int, default=4000, help="training steps")
+    parser.add_argument("--task", default="PickCube-v0", help="a gym_kadp task or a recipe name (see --help's text)")
+    parser.add_argument("--episodes", type=int, default=None, help="expert demonstrations (default: the task's recipe)")
+    parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: the recipe's)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps (default: the recipe's)")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
-    parser.add_argument("--lr", type=float, default=1e-3,
-                        help="peak learning rate of the cosine schedule (the paper's 1e-4 needs far longer training)")
-    parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--lr", type=float, default=None,
+                        help="peak learning rate of the cosine schedule (default: the recipe's; the paper's 1e-4 "
+                             "needs far longer training)")
+    parser.add_argument("--batch-size", type=int, default=None, help="training batch (default: the recipe's)")
+    parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
     parser.add_argument("--num-workers", type=int, default=1,
                         help="dataloader workers (1: batches are read on the second core while the first trains)")
     parser.add_argument("--output", type=Path, default=Path("outputs/quickstart"))
@@ -80,13 +102,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--policy-arg takes lerobot-train policy flags of the form --policy.NAME=VALUE, got {bad}")
     if any(flag.startswith("--policy.optimizer_lr") for flag in args.policy_arg):
         parser.error("set the learning rate with --lr, not --policy-arg=--policy.optimizer_lr")
+    from lerobot_kadp.recipes import RECIPES, env_task
+
+    if args.task not in RECIPES:
+        parser.error(f"unknown task {args.task!r}; known: {sorted(RECIPES)}")
+    recipe = RECIPES[args.task]
+    for name in ("episodes", "num_points", "steps", "batch_size", "eval_episodes"):
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(recipe, name))
+    if args.lr is None:
+        args.lr = recipe.learning_rate
     if not args.lr > 0:
         parser.error(f"--lr must be > 0, got {args.lr}")
-
-    import gym_kadp
-
-    if args.task not in gym_kadp.TASKS:
-        parser.error(f"unknown task {args.task!r}; known: {sorted(gym_kadp.TASKS)}")
+    task = env_task(args.task)
     train_dir = args.output / "train"
     if train_dir.exists() and not args.overwrite_training:
         parser.error(f"{train_dir} exists; pass --overwrite-training or another --output")
@@ -100,8 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     repo_id = f"local/quickstart_{args.task.lower().replace('-', '_')}"
     print(f"[1/3] recording {args.episodes} expert demonstrations of {args.task}", flush=True)
     summary = record(
-        task=args.task, episodes=args.episodes, root=dataset_root, repo_id=repo_id,
-        num_points=args.num_points, resume=dataset_root.exists(),
+        task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id,
+        num_points=args.num_points, resume=dataset_root.exists(), placement=recipe.placement,
     )
     print("  " + json.dumps(summary), flush=True)
 
@@ -111,13 +139,15 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(train_dir)
     variant = " ".join(args.policy_arg) or "defaults"
     print(f"[2/3] training KADP (cpu preset, {variant}) for {args.steps} steps", flush=True)
-    env_flags = [f"--env.type=kadp", f"--env.task={args.task}", f"--env.num_points={args.num_points}"]
+    env_flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
+    # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
+    eval_flags = [*env_flags, "--env.placement=eval25"] if recipe.placement else env_flags
     _run(
         [
             str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
             "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *args.policy_arg, f"--dataset.repo_id={repo_id}",
             f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}", f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0",
-            f"--save_freq={args.steps}", "--log_freq=100", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
+            f"--save_freq={args.steps}", f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
         ],
         args.output / "train.log",
     )
@@ -127,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     _run(
         [
             str(bin_dir / "lerobot-eval"), f"--policy.path={train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
-            *env_flags, f"--eval.n_episodes={args.eval_episodes}", "--eval.batch_size=1", "--policy.device=cpu",
+            *eval_flags, f"--eval.n_episodes={args.eval_episodes}", f"--seed={EVAL_SEED}", "--policy.device=cpu",
             f"--output_dir={eval_dir}",
         ],
         args.output / "eval.log",
@@ -139,8 +169,16 @@ def main(argv: list[str] | None = None) -> int:
         "task": args.task,
         "policy_args": args.policy_arg,
         "learning_rate": args.lr,
+        "episodes": args.episodes,
+        "steps": args.steps,
+        "batch_size": args.batch_size,
+        "num_points": args.num_points,
+        "train_seed": args.seed,
         "success_rate_percent": success,
         "eval_episodes": args.eval_episodes,
+        "eval_seeds": [EVAL_SEED, EVAL_SEED + args.eval_episodes - 1],
+        "episode_successes": _episode_successes(info),
+        "training_samples_per_s": _logged_samples_per_second(args.output / "train.log"),
         "video": str(videos[0]) if videos else None,
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
         "minutes": round((time.perf_counter() - started) / 60, 1),

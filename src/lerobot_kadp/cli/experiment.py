@@ -1,0 +1,54 @@
+"""``kadp-experiment``: the paper's comparison on gym_kadp, one resumable grid of real CLI runs.
+
+    kadp-experiment run --tasks PushButtonElbow-v0 --variants KADP DP3-Joint DP3-EE --seeds 1000 1001
+    kadp-experiment report
+
+``run`` records each task's demonstrations once, then trains and evaluates every
+task x variant x seed cell with ``kadp-quickstart`` (the real lerobot-train and lerobot-eval),
+skipping cells whose result file exists, so running the same command again continues the
+grid. ``report`` renders ``results.md`` and a chart from the result files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lerobot_kadp.experiments import grid, run_grid, write_report
+from lerobot_kadp.recipes import RECIPES, VARIANTS
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="kadp-experiment", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--output", type=Path, default=Path("outputs/experiment"),
+                        help="the grid's folder: data, runs, results/*.json, results.md")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", parents=[common], help="run the unfinished cells of a grid")
+    run.add_argument("--tasks", nargs="+", required=True, metavar="TASK", help=f"of {sorted(RECIPES)}")
+    run.add_argument("--variants", nargs="+", default=["KADP"], metavar="VARIANT", help=f"of {list(VARIANTS)}")
+    run.add_argument("--seeds", nargs="+", type=int, default=[1000, 1001], help="lerobot-train seeds")
+    run.add_argument("--steps", type=int, help="override every recipe's training steps")
+    run.add_argument("--episodes", type=int, help="override every recipe's demonstrations")
+    run.add_argument("--eval-episodes", type=int, help="override every recipe's evaluation episodes")
+    run.add_argument("--no-progress", action="store_true")
+    commands.add_parser("report", parents=[common], help="render results.md and the chart from the finished runs")
+    args = parser.parse_args(argv)
+
+    if args.command == "report":
+        print(write_report(args.output).read_text())
+        return 0
+    try:
+        cells = grid(args.tasks, args.variants, args.seeds)
+    except ValueError as error:
+        parser.error(str(error))
+    overrides = {name: getattr(args, name) for name in ("steps", "episodes", "eval_episodes") if getattr(args, name)}
+    run_grid(args.output, cells, overrides, progress=not args.no_progress)
+    print(write_report(args.output).read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Per-task training recipes, the paper's variants, and the paper's real-robot figures.
+
+One place for what ``kadp-quickstart --task <Task>`` trains by default and for what the
+comparison harness (``kadp-experiment``) runs, so that one command reproduces each cell.
+The recipes are sized for 2 CPU cores (at most an hour of training per run); each one's
+docstring line says where its figures come from (``examples/results/``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class TaskRecipe:
+    """How one task's demonstrations are recorded and its policy trained and evaluated.
+
+    Attributes:
+        episodes: expert demonstrations (seeds from 0 on; evaluation seeds start at 1000).
+        steps: lerobot-train steps (batch ``batch_size``).
+        learning_rate: peak of the cosine schedule.
+        num_points: points per recorded and observed point cloud.
+        batch_size: training batch.
+        eval_episodes: lerobot-eval episodes (seeds 1000 on, which no demonstration used).
+        placement: PickCube's placement protocol (``demo5`` / ``demo13`` record the paper's
+            5 or 13 positions and evaluation uses its 25-position grid ``eval25``).
+    """
+
+    episodes: int = 20
+    steps: int = 4000
+    learning_rate: float = 1e-3
+    num_points: int = 256
+    batch_size: int = 16
+    eval_episodes: int = 50
+    placement: str | None = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+RECIPES: dict[str, TaskRecipe] = {
+    "PickCube-v0": TaskRecipe(eval_episodes=20),
+    "PickCube5-v0": TaskRecipe(episodes=5, placement="demo5", eval_episodes=25),
+    "PickCube13-v0": TaskRecipe(episodes=13, placement="demo13", eval_episodes=25),
+    "PushButtonElbow-v0": TaskRecipe(),
+    "OpenDoor-v0": TaskRecipe(),
+    "PutCubeInCabinet-v0": TaskRecipe(steps=6000),
+    "KitchenMicrowave-v0": TaskRecipe(),
+    "KitchenHingeCabinet-v0": TaskRecipe(),
+    "KitchenSlideCabinet-v0": TaskRecipe(),
+}
+"""Recipe per experiment task. ``PickCube5-v0`` / ``PickCube13-v0`` are PickCube-v0 under the
+paper's 5- and 13-demonstration protocols (see :func:`env_task`)."""
+
+
+def env_task(task: str) -> str:
+    """The gym_kadp task an experiment task runs on (the PickCube protocols are PickCube-v0)."""
+    return "PickCube-v0" if task.startswith("PickCube") else task
+
+
+def recipe_for(task: str) -> TaskRecipe:
+    """The recipe of ``task``; ValueError lists the tasks that have one."""
+    if task not in RECIPES:
+        raise ValueError(f"no recipe for task {task!r}; recipes exist for {sorted(RECIPES)}")
+    return RECIPES[task]
+
+
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "KADP": (),
+    "DP3-Joint": ("--policy.action_space=joint",),
+    "DP3-EE": ("--policy.action_space=ee",),
+    "DP3-ERJ": ("--policy.action_space=erj",),
+    "KADP w/o KC": ("--policy.kinematic_constraints=false",),
+    "KADP node5": ("--policy.nodes=node5",),
+    "KADP node3": ("--policy.nodes=node3",),
+}
+"""The paper's method, its baselines and its ablations, as lerobot-train policy flags."""
+
+PAPER_REAL_ROBOT: dict[str, dict[str, tuple[int, int]]] = {
+    "PickCube5-v0": {"DP3-EE": (13, 25), "DP3-Joint": (6, 25), "KADP": (15, 25)},
+    "PickCube13-v0": {"DP3-EE": (19, 25), "DP3-Joint": (10, 25), "KADP": (22, 25)},
+    "OpenDoor-v0": {"DP3-EE": (8, 10), "DP3-Joint": (6, 10), "KADP": (8, 10)},
+    "PutCubeInCabinet-v0": {"DP3-EE": (1, 10), "DP3-Joint": (7, 10), "KADP": (9, 10)},
+    "PushButtonElbow-v0": {"DP3-EE": (0, 10), "DP3-Joint": (10, 10), "KADP": (10, 10)},
+}
+"""The paper's Table II (real Franka Panda): successes / trials per task and method."""
+
+
+def variant_slug(variant: str) -> str:
+    """A folder-safe name: ``KADP w/o KC`` -> ``kadp_wo_kc``."""
+    return variant.lower().replace("w/o", "wo").replace(" ", "_").replace("-", "_").replace("/", "")
