@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import pytest
 
+from lerobot_kadp.errors import SettingError
+
 from test_cli import run, script
 
 
@@ -100,7 +102,7 @@ def test_env_config_features_match_the_dataset_keys():
     assert config.features_map["pointcloud"] == "observation.pointcloud"
     assert config.features["pointcloud"].shape == (512, 3)
     assert config.features_map["pixels/front"] == "observation.images.front"
-    with pytest.raises(ValueError, match="known tasks"):
+    with pytest.raises(SettingError, match="known tasks"):
         KADPEnvConfig(task="Juggle-v0")
-    with pytest.raises(ValueError, match="PickCube-v0 option"):
+    with pytest.raises(SettingError, match="PickCube-v0 option"):
         KADPEnvConfig(task="OpenDoor-v0", placement="demo5")

@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from lerobot_kadp.errors import SettingError
+
 
 def test_kadp_policy_type_known_after_lerobot_plugin_discovery():
     script = (
@@ -37,7 +39,7 @@ def test_config_defaults_follow_the_paper():
 def test_config_rejects_unknown_node_set():
     from lerobot_kadp.configuration_kadp import KADPConfig
 
-    with pytest.raises(ValueError, match="known node sets"):
+    with pytest.raises(SettingError, match="known node sets"):
         KADPConfig(device="cpu", nodes="node4")
 
 

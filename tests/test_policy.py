@@ -15,6 +15,7 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.errors import SettingError
 from lerobot_kadp.modeling_kadp import KADPPolicy
 from lerobot_kadp.processor_kadp import KADPActionSafetyProcessorStep, make_kadp_pre_post_processors
 
@@ -345,23 +346,23 @@ def test_validate_features_rejects_a_state_of_the_wrong_size():
 
 
 def test_config_rejects_bad_settings():
-    with pytest.raises(ValueError, match="action_space"):
+    with pytest.raises(SettingError, match="action_space"):
         KADPConfig(device="cpu", action_space="cartesian")
-    with pytest.raises(ValueError, match="redundant_joint"):
+    with pytest.raises(SettingError, match="redundant_joint"):
         KADPConfig(device="cpu", action_space="erj", redundant_joint=8)
     # The paper's node ablations run without constraints, which their nodes cannot carry.
     assert KADPConfig(device="cpu").kinematic_constraints is True
     for nodes in ("node5", "node3"):
         assert KADPConfig(device="cpu", nodes=nodes).kinematic_constraints is False
-        with pytest.raises(ValueError, match=rf"{nodes}.*kinematic_constraints=false"):
+        with pytest.raises(SettingError, match=rf"{nodes}.*kinematic_constraints=false"):
             KADPConfig(device="cpu", nodes=nodes, kinematic_constraints=True)
-    with pytest.raises(ValueError, match="horizon"):
+    with pytest.raises(SettingError, match="horizon"):
         KADPConfig(device="cpu", horizon=6)
-    with pytest.raises(ValueError, match="encoder_points"):
+    with pytest.raises(SettingError, match="encoder_points"):
         KADPConfig(device="cpu", encoder_points=-1)
-    with pytest.raises(ValueError, match="intermediate_ik_iterations"):
+    with pytest.raises(SettingError, match="intermediate_ik_iterations"):
         KADPConfig(device="cpu", intermediate_ik_iterations=-2)
-    with pytest.raises(ValueError, match="ema_update_every"):
+    with pytest.raises(SettingError, match="ema_update_every"):
         KADPConfig(device="cpu", ema_update_every=0)
     paper = KADPConfig(device="cpu", preset="paper")
     assert paper.down_dims == (256, 512, 1024) and paper.encoder_points == 0
@@ -606,3 +607,11 @@ def test_traced_sampling_gives_the_eager_chunk_and_leaves_the_state_dict_alone(p
     torch.testing.assert_close(first, second, rtol=0, atol=1e-4)
     assert traced._traced_networks and not eager._traced_networks
     assert set(traced.state_dict()) == keys
+
+
+def test_a_truncated_checkpoint_names_the_file(policy, tmp_path):
+    policy.save_pretrained(tmp_path)
+    weights = tmp_path / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(ValueError, match=r"model\.safetensors.*truncated or corrupt"):
+        KADPPolicy.from_pretrained(tmp_path)

@@ -17,6 +17,7 @@ from lerobot.configs.types import NormalizationMode
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_kadp.errors import SettingError
 from lerobot_kadp.optimizer import KADPAdamWConfig
 from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots
 
@@ -169,71 +170,71 @@ class KADPConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.robot not in known_robots():
-            raise ValueError(f"Unknown robot {self.robot!r}; known robots: {known_robots()}")
+            raise SettingError(f"Unknown robot {self.robot!r}; known robots: {known_robots()}")
         if self.nodes not in known_node_sets(self.robot):
-            raise ValueError(
+            raise SettingError(
                 f"Unknown node set {self.nodes!r} for robot {self.robot!r}; "
                 f"known node sets: {known_node_sets(self.robot)}"
             )
         if self.n_obs_steps < 1:
-            raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
+            raise SettingError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
         if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
-            raise ValueError(
+            raise SettingError(
                 f"n_action_steps must be in [1, horizon - n_obs_steps + 1 = "
                 f"{self.horizon - self.n_obs_steps + 1}], got {self.n_action_steps}"
             )
         if self.action_space not in ACTION_SPACES:
-            raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
+            raise SettingError(f"action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
         if not 1 <= self.redundant_joint <= self.num_joints:
-            raise ValueError(
+            raise SettingError(
                 f"redundant_joint is a 1-based joint number in [1, {self.num_joints}], got {self.redundant_joint}"
             )
         determining = get_description(self.robot).determining_node_sets
         if self.kinematic_constraints is None:
             self.kinematic_constraints = self.nodes in determining
         elif self.kinematic_constraints and self.nodes not in determining and self.action_space == "node":
-            raise ValueError(
+            raise SettingError(
                 f"kinematic_constraints=True needs nodes that determine the arm's configuration "
                 f"({list(determining)} for {self.robot!r}); {self.nodes!r} does not, so the IK at every "
                 f"denoising step has no unique answer (the paper runs {self.nodes} without constraints). "
                 f"Pass --policy.kinematic_constraints=false, or leave it unset for that default."
             )
         if self.forward_map not in FORWARD_MAPS:
-            raise ValueError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
+            raise SettingError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
         if self.prediction_type != "sample":
-            raise ValueError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
+            raise SettingError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
         if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
+            raise SettingError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         encoder_dims, encoder_out_dim, down_dims, encoder_points = PRESETS[self.preset]
         self.encoder_dims = tuple(self.encoder_dims or encoder_dims)
         self.encoder_out_dim = int(self.encoder_out_dim or encoder_out_dim)
         self.down_dims = tuple(self.down_dims or down_dims)
         self.encoder_points = int(encoder_points if self.encoder_points is None else self.encoder_points)
         if self.encoder_points < 0:
-            raise ValueError(f"encoder_points must be >= 0 (0: every point), got {self.encoder_points}")
+            raise SettingError(f"encoder_points must be >= 0 (0: every point), got {self.encoder_points}")
         downsampling = 2 ** (len(self.down_dims) - 1)
         if self.horizon % downsampling:
-            raise ValueError(
+            raise SettingError(
                 f"horizon={self.horizon} must be divisible by 2 ** (len(down_dims) - 1) = {downsampling}"
             )
         if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or not all(
             h > lo for lo, h in zip(self.workspace_low, self.workspace_high)
         ):
-            raise ValueError(
+            raise SettingError(
                 f"workspace_low/high need 3 values each with low < high, got {self.workspace_low}, {self.workspace_high}"
             )
         if self.intermediate_ik_iterations < 0:
-            raise ValueError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
+            raise SettingError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
         if self.ema_update_every < 1:
-            raise ValueError(f"ema_update_every must be >= 1, got {self.ema_update_every}")
+            raise SettingError(f"ema_update_every must be >= 1, got {self.ema_update_every}")
         if not 0.0 <= self.ema_max_decay < 1.0 or not self.ema_power > 0:
-            raise ValueError(
+            raise SettingError(
                 f"ema_max_decay must be in [0, 1) and ema_power > 0, got {self.ema_max_decay} and {self.ema_power}"
             )
         if not self.control_fps > 0:
-            raise ValueError(f"control_fps must be > 0, got {self.control_fps}")
+            raise SettingError(f"control_fps must be > 0, got {self.control_fps}")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
-            raise ValueError(
+            raise SettingError(
                 f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
                 f"got {self.num_inference_steps}"
             )

@@ -17,6 +17,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
+from lerobot_kadp.errors import SettingError
+
 ENV_TYPE = "kadp"
 POINTCLOUD_KEY = "observation.pointcloud"
 NUM_JOINTS = 7
@@ -78,11 +80,11 @@ class KADPEnvConfig(EnvConfig):
     def __post_init__(self) -> None:
         tasks = known_tasks()
         if self.task not in tasks:
-            raise ValueError(f"Unknown kadp task {self.task!r}; known tasks: {tasks}")
+            raise SettingError(f"Unknown kadp task {self.task!r}; known tasks: {tasks}")
         if self.obs_type not in ("pointcloud", "pointcloud_pixels"):
-            raise ValueError(f"obs_type must be 'pointcloud' or 'pointcloud_pixels', got {self.obs_type!r}")
+            raise SettingError(f"obs_type must be 'pointcloud' or 'pointcloud_pixels', got {self.obs_type!r}")
         if self.placement is not None and self.task != "PickCube-v0":
-            raise ValueError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
+            raise SettingError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(NUM_JOINTS + 1,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(NUM_JOINTS + 1,)),

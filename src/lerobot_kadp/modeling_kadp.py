@@ -187,6 +187,23 @@ class KADPPolicy(PreTrainedPolicy):
         self.reset()
 
     # ------------------------------------------------------------------ LeRobot API
+    @classmethod
+    def _load_as_safetensor(cls, model: KADPPolicy, model_file: str, map_location: str, strict: bool) -> KADPPolicy:
+        """LeRobot's weight loading, with an error that names the file and what is wrong with it.
+
+        safetensors reports a truncated file as a bare ``invalid header length`` and a
+        checkpoint of another configuration as a list of tensor names; neither says which
+        file, nor what to do.
+        """
+        try:
+            return super()._load_as_safetensor(model, model_file, map_location, strict)
+        except Exception as error:  # safetensors raises its own error type, torch a RuntimeError
+            raise ValueError(
+                f"cannot load the KADP weights in {model_file}: {type(error).__name__}: {str(error)[:500]}. "
+                "The file is truncated or corrupt, or it was saved with another configuration than the "
+                "config.json beside it; re-download or re-save the checkpoint."
+            ) from error
+
     @property
     def _uses_ik_mlp(self) -> bool:
         c = self.config
