@@ -456,8 +456,9 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     done = run(
         script("lerobot-train"), "--policy.type=kadp", "--dataset.repo_id=local/kadp_cli", f"--dataset.root={dataset}",
         *env_args, "--policy.device=cpu", "--policy.push_to_hub=false", "--steps=4", "--batch_size=2",
-        "--env_eval_freq=4", "--eval.n_episodes=1", "--eval.batch_size=1", "--save_freq=4", "--log_freq=1",
-        "--num_workers=0", f"--output_dir={out}",
+        # The periodic evaluation in async vector envs (forkserver workers must find gym_kadp).
+        "--env_eval_freq=4", "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=true",
+        "--save_freq=4", "--log_freq=1", "--num_workers=0", f"--output_dir={out}",
     )
     assert done.returncode == 0, done.stderr[-5000:]
     log = done.stdout + done.stderr
@@ -477,6 +478,15 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     assert "pc_success" in done.stdout + done.stderr
     info = json.loads((eval_out / "eval_info.json").read_text())
     assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+
+    # Batched, asynchronous evaluation: three envs at once, each warm-started from its own joints.
+    done = run(
+        script("lerobot-eval"), f"--policy.path={checkpoint}", *env_args, "--eval.n_episodes=3",
+        "--eval.batch_size=3", "--eval.use_async_envs=true", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval3'}",
+    )
+    assert done.returncode == 0, done.stderr[-5000:]
+    batched = json.loads((tmp_path / "eval3" / "eval_info.json").read_text())
+    assert batched["overall"]["n_episodes"] == 3 and len(batched["per_task"][0]["metrics"]["successes"]) == 3
 
     # --resume=true continues the same run from its last checkpoint.
     done = run(script("lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true",

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
+    DescribedTask,
     OBS_TYPES,
     ContactMonitor,
     LazyRenderer,
@@ -39,7 +40,7 @@ GRIPPER_CLOSED = 0.0
 HAND_BODIES = ("panda0_link7", "panda0_leftfinger", "panda0_rightfinger")
 
 
-class PandaTaskEnv(gym.Env):
+class PandaTaskEnv(DescribedTask, gym.Env):
     """A whole-arm Panda task with point-cloud observations.
 
     Args:

@@ -17,6 +17,21 @@ from gymnasium import spaces
 OBS_TYPES = ("pointcloud", "pointcloud_pixels")
 
 
+class DescribedTask:
+    """The task in words, under both names LeRobot's evaluation asks a sub-env for.
+
+    ``rollout()`` reads ``task_description`` and, before that, checks that ``task`` exists
+    too; in an async vector env a missing attribute is an error in the worker, which
+    shuts it down, so both must be there.
+    """
+
+    task_description: str = ""
+
+    @property
+    def task(self) -> str:
+        return self.task_description
+
+
 def action_space(lower: np.ndarray, upper: np.ndarray) -> spaces.Box:
     """Absolute joint targets inside the limits, then a gripper command in [0, 1]."""
     return spaces.Box(

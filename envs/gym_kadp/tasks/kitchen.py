@@ -39,6 +39,7 @@ from gymnasium_robotics.envs.franka_kitchen.kitchen_env import OBS_ELEMENT_INDIC
 from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
 from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
+    DescribedTask,
     OBS_TYPES,
     ContactMonitor,
     LazyRenderer,
@@ -148,7 +149,7 @@ class PosedRayCastPointCloud:
         return downsample(self.to_base(points), self.num_points)
 
 
-class KitchenTaskEnv(gym.Env):
+class KitchenTaskEnv(DescribedTask, gym.Env):
     """One FrankaKitchen task with gym_kadp's action and observation interface.
 
     Args:
