@@ -595,7 +595,9 @@ def test_hub_upload_folder_holds_everything_from_pretrained_needs(tmp_path, monk
     names = {path.name for path in folder.iterdir()}
     assert {"config.json", "model.safetensors", "README.md", "train_config.json"} <= names
     assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= names
-    assert "kadp" in (folder / "README.md").read_text()
+    card = (folder / "README.md").read_text()
+    assert "| robot | `panda` |" in card and "| nodes | `node8` |" in card and "`node` (KADP)" in card
+    assert "local/kadp_demos" in card and "lerobot-eval --policy.path=someone/kadp_pick_cube" in card
 
     loaded = KADPPolicy.from_pretrained(folder)
     obs = observation(panda)

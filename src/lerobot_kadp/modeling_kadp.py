@@ -66,6 +66,7 @@ from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.kinematic_diffusion import KinematicDiffusion
 from lerobot_kadp.kinematics import RobotKinematics
 from lerobot_kadp.kinematics.ik_mlp import IKMLP, train_ik_mlp
+from lerobot_kadp.model_card import kadp_model_card
 from lerobot_kadp.point_encoder import PointCloudEncoder
 from lerobot_kadp.traced_inference import TracedInference
 from lerobot_kadp.unet import CrossAttentionUNet1D
@@ -203,6 +204,11 @@ class KADPPolicy(PreTrainedPolicy):
                 "The file is truncated or corrupt, or it was saved with another configuration than the "
                 "config.json beside it; re-download or re-save the checkpoint."
             ) from error
+
+    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags: list[str] | None,
+                            cfg=None, dataset_meta=None):
+        """KADP's card (robot, nodes, action space, dataset, the lerobot-eval command), not LeRobot's generic one."""
+        return kadp_model_card(self.config, cfg, dataset_repo_id)
 
     @property
     def _uses_ik_mlp(self) -> bool:
