@@ -17,8 +17,8 @@ def script(name: str) -> str:
     return found
 
 
-def run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+def run(*args: str, timeout: int = 600, extra_env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", **(extra_env or {})}
     return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout, env=env)
 
 

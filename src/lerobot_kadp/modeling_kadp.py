@@ -493,6 +493,11 @@ class KADPPolicy(PreTrainedPolicy):
         device = self.ik_mlp_fitted.device
         self.ik_mlp.load_state_dict(module.state_dict())
         self.ik_mlp.to(device).eval()
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            # Multi-process training: every process fitted on its own first batch; all take
+            # the main process's fit, so that they share one forward process and one checkpoint.
+            for tensor in self.ik_mlp.state_dict().values():
+                torch.distributed.broadcast(tensor, src=0)
         self.ik_mlp_fitted.fill_(True)
 
     # ------------------------------------------------------------------ sampling
