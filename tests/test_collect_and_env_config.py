@@ -101,7 +101,7 @@ def test_env_config_features_match_the_dataset_keys():
     config = KADPEnvConfig(task="PickCube-v0", obs_type="pointcloud_pixels", num_points=512)
     assert config.features_map["pointcloud"] == "observation.pointcloud"
     assert config.features["pointcloud"].shape == (512, 3)
-    assert config.features_map["pixels/front"] == "observation.images.front"
+    assert config.features_map["pixels/overview"] == "observation.images.overview"
     with pytest.raises(SettingError, match="known tasks"):
         KADPEnvConfig(task="Juggle-v0")
     with pytest.raises(SettingError, match="PickCube-v0 option"):

@@ -55,7 +55,7 @@ def test_observation_keys_shapes_and_no_floor_or_table_points(env):
 def test_pixels_on_request():
     environment = gym.make("gym_kadp/PickCube-v0", obs_type="pointcloud_pixels", image_size=(64, 48), **SMALL)
     observation, _ = environment.reset(seed=0)
-    frame = observation["pixels"]["front"]
+    frame = observation["pixels"]["overview"]  # videos' default view: the whole arm and the task
     assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
     assert environment.render().shape == (48, 64, 3)
     environment.close()

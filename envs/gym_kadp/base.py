@@ -26,6 +26,7 @@ from gym_kadp.interface import (
 from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import (
     DEFAULT_CAMERAS,
+    VIDEO_CAMERA,
     DEFAULT_POINTCLOUD_CAMERAS,
     DEFAULT_POINTCLOUD_RESOLUTION,
     ROBOT_VISUAL_GROUP,
@@ -67,8 +68,8 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         pointcloud_cameras: tuple[str, ...] = DEFAULT_POINTCLOUD_CAMERAS,
         pointcloud_resolution: tuple[int, int] = DEFAULT_POINTCLOUD_RESOLUTION,
         include_robot: bool = False,
-        pixel_cameras: tuple[str, ...] = ("front",),
-        image_size: tuple[int, int] = (128, 128),
+        pixel_cameras: tuple[str, ...] = (VIDEO_CAMERA,),
+        image_size: tuple[int, int] = (256, 256),
         render_mode: str | None = "rgb_array",
         cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS,
     ) -> None:

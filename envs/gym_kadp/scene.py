@@ -43,12 +43,18 @@ DEFAULT_CAMERAS: tuple[CameraSpec, ...] = (
     CameraSpec("right", (0.6, -0.9, 0.7), (0.5, 0.0, 0.1)),
     CameraSpec("top", (0.5, 0.0, 1.5), (0.5, 0.0, 0.0), 50.0),
     CameraSpec("back", (-0.4, 0.0, 1.2), (0.5, 0.0, 0.1)),
+    CameraSpec("overview", (1.05, 0.85, 0.8), (0.25, 0.1, 0.35), 55.0),
 )
-"""Five views around the workspace, like the paper's five simulated cameras."""
+"""Five views around the workspace, like the paper's five simulated cameras, and an
+``overview`` for videos: the whole arm from the front left, high enough to see the elbow,
+the button at the robot's left, the cabinet's opening and the door."""
 
-DEFAULT_POINTCLOUD_CAMERAS: tuple[str, ...] = tuple(camera.name for camera in DEFAULT_CAMERAS)
+DEFAULT_POINTCLOUD_CAMERAS: tuple[str, ...] = ("front", "left", "right", "top", "back")
 DEFAULT_POINTCLOUD_RESOLUTION: tuple[int, int] = (96, 96)
-"""Depth cameras of the point cloud by default: all five, 96 x 96 rays each."""
+"""Depth cameras of the point cloud by default: the five workspace views, 96 x 96 rays each."""
+
+VIDEO_CAMERA = "overview"
+"""What evaluation videos are rendered from by default."""
 
 
 def look_at_quat(position: np.ndarray, target: np.ndarray) -> np.ndarray:

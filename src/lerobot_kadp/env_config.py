@@ -54,7 +54,8 @@ class KADPEnvConfig(EnvConfig):
         pointcloud_cameras / pointcloud_resolution: the depth cameras rays are cast from;
             None keeps the task's own default (the one ``kadp-collect`` records with).
         include_robot: keep the robot's own surface in the point cloud.
-        pixel_cameras: cameras rendered for ``pixels`` and for lerobot-eval's videos.
+        pixel_cameras: cameras rendered for ``pixels`` and for lerobot-eval's videos; every
+            task's ``overview`` frames the whole arm and what decides the task.
         image_width / image_height: rendered frame size.
         episode_length: override of the task's step limit (None keeps it).
         placement: PickCube only: ``demo5``, ``demo13`` or ``eval25`` pins the cube to the
@@ -68,9 +69,9 @@ class KADPEnvConfig(EnvConfig):
     pointcloud_cameras: tuple[str, ...] | None = None
     pointcloud_resolution: tuple[int, int] | None = None
     include_robot: bool = False
-    pixel_cameras: tuple[str, ...] = ("front",)
-    image_width: int = 128
-    image_height: int = 128
+    pixel_cameras: tuple[str, ...] = ("overview",)
+    image_width: int = 256
+    image_height: int = 256
     render_mode: str = "rgb_array"
     episode_length: int | None = None
     placement: str | None = None

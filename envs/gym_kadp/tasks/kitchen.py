@@ -48,7 +48,7 @@ from gym_kadp.interface import (
     observation_space,
 )
 from gym_kadp.pointcloud import RayCastPointCloud, downsample
-from gym_kadp.scene import CameraSpec, look_at_quat
+from gym_kadp.scene import VIDEO_CAMERA, CameraSpec, look_at_quat
 from lerobot_kadp.kinematics.registry import get_description
 
 ROBOT_BASE_BODY = "panda0_link0"
@@ -69,8 +69,10 @@ KITCHEN_CAMERAS: tuple[CameraSpec, ...] = (
     CameraSpec("left", (0.05, 1.15, 1.0), (0.75, 0.25, 0.3), 70.0),
     CameraSpec("right", (0.05, -0.85, 1.0), (0.75, 0.25, 0.3), 70.0),
     CameraSpec("top", (0.35, 0.2, 1.6), (0.7, 0.25, 0.2), 75.0),
+    CameraSpec("overview", (-0.45, 0.15, 1.25), (0.7, 0.2, 0.35), 70.0),
 )
-"""Fixed views of the kitchen's front, in the robot's base frame (x forward, z up)."""
+"""Fixed views of the kitchen's front, in the robot's base frame (x forward, z up); the
+``overview`` that videos use is the front view, which shows the arm and every door."""
 
 
 class PosedRayCastPointCloud:
@@ -181,8 +183,8 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         pointcloud_cameras: tuple[str, ...] = ("front", "left", "right"),
         pointcloud_resolution: tuple[int, int] = (64, 64),
         include_robot: bool = False,
-        pixel_cameras: tuple[str, ...] = ("front",),
-        image_size: tuple[int, int] = (128, 128),
+        pixel_cameras: tuple[str, ...] = (VIDEO_CAMERA,),
+        image_size: tuple[int, int] = (256, 256),
         render_mode: str | None = "rgb_array",
         cameras: tuple[CameraSpec, ...] = KITCHEN_CAMERAS,
         init_joint_noise: float = 0.05,
