@@ -82,6 +82,7 @@ def quickstart_command(output: Path, cell: Cell, overrides: dict[str, int | floa
 def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float]) -> dict:
     """Run one cell through kadp-quickstart and write its result file; returns the result."""
     command = quickstart_command(output, cell, overrides)
+    commit = _commit()  # what the run starts from (an editable install picks up later edits too)
     started = time.perf_counter()
     log = output / cell.task / f"{cell.name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -91,7 +92,7 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float]) -> dic
         raise RuntimeError(f"{cell.name} failed (exit {done.returncode}); see {log}")
     result = json.loads((output / cell.task / cell.name / "result.json").read_text())
     result.update(
-        variant=cell.variant, experiment_task=cell.task, command=command, commit=_commit(),
+        variant=cell.variant, experiment_task=cell.task, command=command, commit=commit,
         wall_minutes=round((time.perf_counter() - started) / 60, 1),
     )
     path = result_path(output, cell)
