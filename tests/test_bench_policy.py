@@ -57,6 +57,11 @@ def test_every_variant_gets_figures_and_ratios_against_diffusion(tmp_path):
     assert figures["targets"] == {"ratio_vs_diffusion": 1.5, "chunk_latency_s": 0.13}
     settings = figures["settings"]
     assert settings["num_points"] == 128 and settings["env_state_points"] == 16 and settings["batch_size"] == 2
+    batched = figures["batched_chunks"]
+    assert batched["variant"] == "kadp" and sorted(batched["by_batch_size"], key=int) == ["1", "4", "8"]
+    for size, row in batched["by_batch_size"].items():
+        assert positive_finite(row["median_s"]) and math.isclose(row["per_env_s"], row["median_s"] / int(size))
+    assert math.isclose(batched["by_batch_size"]["1"]["vs_separate_chunks"], 1.0)
 
 
 def test_a_recorded_dataset_and_a_subset_of_variants(tmp_path):

@@ -36,8 +36,12 @@ flattened into ``observation.environment_state`` (it has no point encoder, and a
 1024-point cloud would make its conditioning vector 6k wide). Training steps and chunks
 then run on the preprocessed batches, as ``lerobot-train`` and ``lerobot-eval`` run them;
 the ratios are printed with and without the preprocessing. Data loading and batch
-assembly are not timed. Diffusion returns only the ``n_action_steps`` executed actions
-while KADP returns the full horizon; both denoise the full horizon.
+assembly are not timed. Both return the ``n_action_steps`` executed actions and both
+denoise the full horizon.
+
+Batched chunks: lerobot-eval's vector envs ask for one chunk for B envs at once, each from
+its own observation. For KADP (the trained checkpoint when given) the chunk is also timed at
+each of ``chunk_batch_sizes`` on B different observations, with its ratio to B chunks of one.
 """
 
 from __future__ import annotations
@@ -423,6 +427,33 @@ def _set_mode(variants: list[BenchedPolicy], train: bool) -> None:
             variant.policy.reset()
 
 
+def measure_batched_chunks(
+    variant: BenchedPolicy, sizes: tuple[int, ...], chunks: int, warmup: int
+) -> dict[int, dict[str, float]]:
+    """Chunk time of ``variant`` at each batch size, on batches of different observations, interleaved."""
+    observations = variant.observations
+
+    def batched(size: int) -> Callable[[int], Tensor]:
+        def chunk(index: int) -> Tensor:
+            picks = [observations[(index * size + k) % len(observations)] for k in range(size)]
+            keys = [key for key, value in picks[0].items() if isinstance(value, Tensor)]
+            return variant.policy.predict_action_chunk({key: torch.cat([p[key] for p in picks]) for key in keys})
+        return chunk
+
+    functions = {str(size): batched(size) for size in sizes}
+    with torch.no_grad():
+        for function in functions.values():
+            for index in range(warmup):
+                function(index)
+        timings = time_round_robin(functions, chunks)
+    single = float(np.median(timings[str(min(sizes))])) / min(sizes)
+    return {
+        size: {**_summary_s(timings[str(size)]), "per_env_s": float(np.median(timings[str(size)])) / size,
+               "vs_separate_chunks": float(np.median(timings[str(size)])) / (size * single)}
+        for size in sizes
+    }
+
+
 def measure(variants: list[BenchedPolicy], warmup: int, steps: int, chunks: int, seed: int) -> dict[str, dict]:
     """Warm up, then time preprocessing, training steps and action chunks of all variants, interleaved."""
     with torch.no_grad():
@@ -465,6 +496,7 @@ def run_policy_benchmark(
     dataset_root: str | None = None,
     seed: int = 0,
     kadp_checkpoint: str | None = None,
+    chunk_batch_sizes: tuple[int, ...] = (1, 4, 8),
 ) -> dict:
     """Build the shared data and every requested variant, time them together, return the figures."""
     from lerobot_kadp.configuration_kadp import KADPConfig
@@ -492,6 +524,11 @@ def run_policy_benchmark(
         convert = ReferenceInputs(episodes, env_state_points)
         built.append(build_reference(env_state_points, train, obs, seed, convert))
     timings = measure(built, warmup, steps, chunks, seed)
+    batched_name, batched = None, {}
+    acting = [v for v in built if v.name in (TRAINED, "kadp")]
+    if acting and chunk_batch_sizes:
+        target = acting[-1]  # the trained checkpoint when there is one (measure() left it acting)
+        batched_name, batched = target.name, measure_batched_chunks(target, tuple(chunk_batch_sizes), chunks, warmup)
     rows = {}
     for variant in built:
         row = timings[variant.name]
@@ -511,6 +548,7 @@ def run_policy_benchmark(
             "n_action_steps": shared.n_action_steps, "num_inference_steps": shared.num_inference_steps,
         },
         "variants": rows,
+        "batched_chunks": {"variant": batched_name, "by_batch_size": batched},
         "ratios_vs_diffusion": _ratios(rows),
         "targets": {"ratio_vs_diffusion": TARGET_RATIO_VS_DIFFUSION, "chunk_latency_s": TARGET_CHUNK_LATENCY_S},
         "chunk_latency_vs_target": {
@@ -574,6 +612,13 @@ def format_policy_table(figures: dict) -> str:
                 f"(x{ratio['train_step_with_preprocess']:.2f} with preprocessing)  chunk x{ratio['chunk']:.2f}"
                 + ("" if ratio["meets_target"] else "  above target")
             )
+    batched = figures.get("batched_chunks") or {}
+    if batched.get("by_batch_size"):
+        lines.append(f"  {batched['variant']} chunk for B envs at once (B different observations; "
+                     "ratio to B chunks of one):")
+        for size, row in batched["by_batch_size"].items():
+            lines.append(f"    B={size:<3} {row['median_s']:.3f} s  ({row['per_env_s']:.3f} s per env, "
+                         f"x{row['vs_separate_chunks']:.2f} of {size} separate chunks)")
     for name, ratio in figures["chunk_latency_vs_target"].items():
         lines.append(
             f"  {name:<12} chunk {figures['variants'][name]['chunk']['median_s']:.3f} s = x{ratio:.2f} the paper's "

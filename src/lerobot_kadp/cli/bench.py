@@ -51,6 +51,8 @@ def _add_policy_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--batch-size", type=int, default=16, help="training batch size")
     parser.add_argument("--steps", type=int, default=20, help="timed training steps per variant")
     parser.add_argument("--chunks", type=int, default=20, help="timed action chunks (batch 1) per variant")
+    parser.add_argument("--chunk-batch-sizes", type=int, nargs="*", default=[1, 4, 8],
+                        help="also time KADP's chunk for this many envs at once (none: skip)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed training steps and chunks first")
     parser.add_argument("--frames", type=int, default=48, help="frames of expert data (or of the dataset) to use")
     parser.add_argument("--num-points", type=int, default=1024, help="point-cloud size of the env data")
@@ -159,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             dataset_repo_id=args.dataset_repo_id,
             dataset_root=args.dataset_root,
             seed=args.seed,
+            chunk_batch_sizes=tuple(args.chunk_batch_sizes),
             kadp_checkpoint=args.kadp_checkpoint,
         )
         text = format_policy_table(figures)
