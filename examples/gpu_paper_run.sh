@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# One paper-scale KADP run on one GPU: the `paper` preset (U-Net 256-512-1024, every point of a
+# 1024-point cloud), full IK at every denoising step, DP3's schedule (AdamW 1e-4, cosine with
+# 500 warm-up steps, batch 128), on PushButtonElbow-v0 by default, then lerobot-eval on 50
+# episodes whose seeds no demonstration used.
+#
+#   bash examples/gpu_paper_run.sh [TASK] [OUTPUT] [STEPS]
+#
+# Expected time, not yet measured on a GPU: the `cpu` preset trains at about 60 samples/s on one
+# CPU core; the paper preset does about 20x the work per sample, which one data-centre GPU
+# should run at a few thousand samples/s. At the default 20000 steps of batch 128 (about 2000
+# epochs of 20 demonstrations), that is roughly 15-30 minutes of training, plus a few minutes
+# of recording and evaluation. The IK (mink) runs on the CPU either way.
+set -euo pipefail
+task="${1:-PushButtonElbow-v0}"
+out="${2:-outputs/gpu_paper}"
+steps="${3:-20000}"
+bin="$(dirname "$(command -v python)")"
+[ -x "$bin/lerobot-train" ] || bin=".venv/bin"
+started=$(date +%s)
+
+"$bin/kadp-collect" --task "$task" --episodes 20 --num-points 1024 --root "$out/data" \
+    --repo-id "local/gpu_$task" --resume
+"$bin/lerobot-train" --policy.type=kadp --policy.preset=paper --policy.intermediate_ik_iterations=0 \
+    --policy.device=cuda --policy.push_to_hub=false --policy.optimizer_lr=1e-4 \
+    --dataset.repo_id="local/gpu_$task" --dataset.root="$out/data" \
+    --env.type=kadp --env.task="$task" --env.num_points=1024 \
+    --steps="$steps" --batch_size=128 --num_workers=8 --env_eval_freq=0 --save_freq="$steps" \
+    --log_freq=200 --seed=1000 --output_dir="$out/train"
+"$bin/lerobot-eval" --policy.path="$out/train/checkpoints/last/pretrained_model" \
+    --env.type=kadp --env.task="$task" --env.num_points=1024 --eval.n_episodes=50 --seed=1000 \
+    --policy.device=cuda --output_dir="$out/eval"
+echo "wall time: $(( $(date +%s) - started )) s"
