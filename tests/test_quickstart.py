@@ -50,21 +50,25 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
 
 
 def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
-    """kadp-experiment: one cell through the real CLIs, its result file, the report, then a skip."""
+    """kadp-experiment: one cell of the 5-demo protocol through the real CLIs, its result, the report, a skip."""
     out = tmp_path / "grid"
-    args = (script("kadp-experiment"), "run", "--output", str(out), "--tasks", "PickCube-v0", "--variants", "DP3-Joint",
+    args = (script("kadp-experiment"), "run", "--output", str(out), "--tasks", "PickCube5-v0", "--variants", "DP3-Joint",
             "--seeds", "4", "--steps", "2", "--episodes", "1", "--eval-episodes", "1", "--no-progress")
     done = run(*args, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    result = json.loads((out / "results" / "PickCube-v0__dp3_joint__seed4.json").read_text())
+    result = json.loads((out / "results" / "PickCube5-v0__dp3_joint__seed4.json").read_text())
     assert result["variant"] == "DP3-Joint" and result["policy_args"] == ["--policy.action_space=joint"]
     assert result["train_seed"] == 4 and result["steps"] == 2 and result["episodes"] == 1
     assert len(result["episode_successes"]) == 1 and result["eval_seeds"] == [1000, 1000]
     assert result["wall_minutes"] > 0 and result["training_samples_per_s"] > 0
-    saved = json.loads((out / "PickCube-v0" / "PickCube-v0__dp3_joint__seed4" / "train" / "checkpoints" / "last"
-                        / "pretrained_model" / "train_config.json").read_text())
+    run_dir = out / "PickCube5-v0" / "PickCube5-v0__dp3_joint__seed4"
+    saved = json.loads((run_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json").read_text())
     assert saved["seed"] == 4 and saved["steps"] == 2
-    assert "| PickCube-v0 | DP3-Joint |" in (out / "results.md").read_text() and (out / "success.png").is_file()
+    assert json.loads((out / "PickCube5-v0" / "data" / "kadp_collect.json").read_text())["settings"]["placement"] == "demo5"
+    assert "'placement': 'eval25'" in (run_dir / "eval.log").read_text()  # evaluated on the 25-position grid
+    report = (out / "results.md").read_text()
+    assert "| PickCube5-v0 | DP3-Joint |" in report and (out / "success.png").is_file()
+    assert "heatmap_PickCube5-v0.png" in report and (out / "heatmap_PickCube5-v0.png").is_file()
     again = run(*args, timeout=300)
     assert again.returncode == 0 and "1 of 1 runs already finished; 0 to go" in again.stdout
     bad = run(script("kadp-experiment"), "run", "--output", str(out), "--tasks", "NoSuchTask-v0")

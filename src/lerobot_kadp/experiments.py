@@ -166,9 +166,56 @@ def write_report(output: Path) -> Path:
     chart = _success_chart(output, results)
     if chart is not None:
         text += f"\n![success per task and variant]({chart.name})\n"
+    for task, heatmap in _placement_heatmaps(output, results).items():
+        text += (f"\n{task}: success over the 25 evaluation positions (mean over seeds, bicubic between them "
+                 f"as in the paper's figure; crosses: demonstrated positions)\n\n![{task}]({heatmap.name})\n")
     path = output / "results.md"
     path.write_text(text)
     return path
+
+
+def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:
+    """The paper's spatial-generalisation heatmaps: one PNG per placement-protocol task, a panel per variant.
+
+    Evaluation episode i has seed 1000 + i and so cube position (1000 + i) mod 25 = i mod 25
+    of the 5 x 5 grid; each position's success is averaged over episodes and training seeds.
+    """
+    from gym_kadp.tasks.pick_cube import paper_placements
+
+    heatmaps = {}
+    for task, recipe in RECIPES.items():
+        runs = [r for r in results if r["experiment_task"] == task and r.get("episode_successes")]
+        if recipe.placement is None or not runs:
+            continue
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+
+        grid, demos = paper_placements("eval25"), paper_placements(recipe.placement)
+        variants = [v for v in VARIANTS if any(r["variant"] == v for r in runs)]
+        figure, axes = plt.subplots(1, len(variants), figsize=(3.2 * len(variants), 3.0), squeeze=False)
+        for axis, variant in zip(axes[0], variants):
+            totals, counts = np.zeros(len(grid)), np.zeros(len(grid))
+            for run in (r for r in runs if r["variant"] == variant):
+                for episode, success in enumerate(run["episode_successes"]):
+                    totals[episode % len(grid)] += float(success)
+                    counts[episode % len(grid)] += 1
+            rate = np.divide(totals, counts, out=np.full(len(grid), np.nan), where=counts > 0).reshape(5, 5)
+            extent = (grid[:, 1].min(), grid[:, 1].max(), grid[:, 0].min(), grid[:, 0].max())
+            image = axis.imshow(rate, origin="lower", extent=extent, cmap="coolwarm", vmin=0, vmax=1,
+                                interpolation="bicubic")
+            axis.scatter(demos[:, 1], demos[:, 0], marker="x", color="black", s=30)
+            axis.set_title(f"{variant}: {np.nanmean(rate):.0%}", fontsize=9)
+            axis.set_xlabel("y (m)", fontsize=8)
+            axis.set_ylabel("x (m)", fontsize=8)
+        figure.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="success")
+        path = output / f"heatmap_{task}.png"
+        figure.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        heatmaps[task] = path
+    return heatmaps
 
 
 def _success_chart(output: Path, results: list[dict]) -> Path | None:
