@@ -107,7 +107,7 @@ def test_expert_presses_the_button_with_the_elbow(env, planner, seed):
 
 
 def test_elbow_touch_short_of_the_threshold_is_not_a_success(env, planner):
-    expert = PushButtonElbowExpert(planner, press_depth=0.003)
+    expert = PushButtonElbowExpert(planner, press_depth=0.003, retreat=True)  # backs out: the spring must return it
     env.reset(seed=3)
     joints, gripper = expert.plan(env.unwrapped)
     travels, arm_touch = [], False
@@ -161,3 +161,14 @@ def test_wrongly_shaped_action_raises(env, shape):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(shape, dtype=np.float32))
+
+
+def test_demonstrations_hold_the_press_instead_of_backing_out(env, planner):
+    """Recorded demos (finish_plan) end pressing: no retreat back through the approach's poses."""
+    record = run_episode(env, PushButtonElbowExpert(planner), seed=5, finish_plan=True)
+    first_success = next(i for i, info in enumerate(record.infos) if info["is_success"])
+    after = np.asarray(record.actions[first_success + 1 :])
+    assert len(after) >= 5
+    # The press stroke's last millimetres, then one held target: nothing backs out (a retreat moves ~0.1 rad).
+    assert np.abs(after - after[-1]).max() < 2e-3
+    assert all(info["is_success"] for info in record.infos[first_success:])  # still pressed at the end
