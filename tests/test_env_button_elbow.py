@@ -169,6 +169,6 @@ def test_demonstrations_hold_the_press_instead_of_backing_out(env, planner):
     first_success = next(i for i, info in enumerate(record.infos) if info["is_success"])
     after = np.asarray(record.actions[first_success + 1 :])
     assert len(after) >= 5
-    # The press stroke's last millimetres, then one held target: nothing backs out (a retreat moves ~0.1 rad).
+    # The press stroke's last millimetres, then one held target: nothing backs out (the old retreat turned the arm ~0.2 rad).
     assert np.abs(after - after[-1]).max() < 2e-3
     assert all(info["is_success"] for info in record.infos[first_success:])  # still pressed at the end
