@@ -55,3 +55,17 @@ def test_kinematics_and_task_suite_import_without_lerobot(module):
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]", done.stdout
+
+
+def test_a_bad_setting_on_the_cli_names_the_field_and_its_choices(tmp_path):
+    """draccus would hide a ValueError behind "Couldn't instantiate class KADPConfig"."""
+    from test_cli import run, script
+
+    done = run(script("lerobot-train"), "--policy.type=kadp", "--policy.action_space=foo",
+               "--dataset.repo_id=local/none", f"--output_dir={tmp_path / 'never'}", timeout=300)
+    assert done.returncode != 0
+    assert "action_space must be one of ('node', 'joint', 'ee', 'erj'), got 'foo'" in done.stderr + done.stdout
+    done = run(script("lerobot-eval"), "--policy.type=kadp", "--env.type=kadp", "--env.task=Juggle-v0",
+               f"--output_dir={tmp_path / 'never'}", timeout=300)
+    assert done.returncode != 0 and "Unknown kadp task 'Juggle-v0'; known tasks:" in done.stderr + done.stdout
+    assert not (tmp_path / "never").exists()
