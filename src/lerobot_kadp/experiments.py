@@ -92,7 +92,8 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float]) -> dic
         raise RuntimeError(f"{cell.name} failed (exit {done.returncode}); see {log}")
     result = json.loads((output / cell.task / cell.name / "result.json").read_text())
     result.update(
-        variant=cell.variant, experiment_task=cell.task, command=command, commit=commit,
+        variant=cell.variant, experiment_task=cell.task, commit=commit,
+        command=["kadp-quickstart", *command[1:]],  # by name: the result does not depend on where it is installed
         wall_minutes=round((time.perf_counter() - started) / 60, 1),
     )
     path = result_path(output, cell)
@@ -169,6 +170,10 @@ def write_report(output: Path) -> Path:
     for task, heatmap in _placement_heatmaps(output, results).items():
         text += (f"\n{task}: success over the 25 evaluation positions (mean over seeds, bicubic between them "
                  f"as in the paper's figure; crosses: demonstrated positions)\n\n![{task}]({heatmap.name})\n")
+    strips = sorted((output / "strips").glob("*.png"))
+    if strips:
+        text += "\nOne successful and one failed evaluation episode per run (`examples/video_strips.py`):\n\n"
+        text += "".join(f"- [{strip.stem}](strips/{strip.name})\n" for strip in strips)
     path = output / "results.md"
     path.write_text(text)
     return path
