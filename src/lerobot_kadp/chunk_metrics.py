@@ -11,6 +11,7 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 logger = logging.getLogger(__name__)
 
@@ -38,8 +39,9 @@ class ChunkMetrics:
     inference_s: list[float] = field(default_factory=list)
 
     def record(
-        self, seconds: float, prediction_ik_error_mm: np.ndarray | None = None, command_ik_error_mm: np.ndarray | None = None
+        self, seconds: float, prediction_ik_error_mm: ArrayLike | None = None, command_ik_error_mm: ArrayLike | None = None
     ) -> None:
+        """One chunk: its time, and its IK errors (arrays or tensors, one value per batch element) if any."""
         self.inference_s.append(float(seconds))
         if prediction_ik_error_mm is not None:
             self.prediction_ik_error_mm.extend(float(x) for x in np.ravel(prediction_ik_error_mm))

@@ -77,6 +77,10 @@ UNetCall = Callable[[Tensor, Tensor, Tensor], Tensor]
 """(noisy chunk, timesteps, observation tokens) -> prediction: the U-Net or its trace."""
 
 
+def _millimetres(metres: Tensor | None) -> Tensor | None:
+    return None if metres is None else metres * 1000.0
+
+
 def _with_time_axis(x: Tensor, feature_ndim: int, steps: int) -> Tensor:
     """(B, T, *feature) unchanged; (B, *feature) repeated to (B, steps, *feature)."""
     if x.ndim == feature_ndim + 2:
@@ -348,12 +352,12 @@ class KADPPolicy(PreTrainedPolicy):
             reference=torch.as_tensor(current, dtype=torch.float32),
         )
         gripper = gripper_channel_to_command(gripper[:, executed])
-        to_mm = lambda error: None if error is None else error * 1000.0  # noqa: E731
-        self.last_command_ik_error_mm, self.last_prediction_ik_error_mm = to_mm(command_error_m), to_mm(prediction_error_m)
+        self.last_command_ik_error_mm = _millimetres(command_error_m)
+        self.last_prediction_ik_error_mm = _millimetres(prediction_error_m)
         actions = torch.cat([arm, gripper], dim=-1).to(device=joints.device)
         self.chunk_metrics.record(
             time.perf_counter() - start_time,
-            *(None if e is None else e.numpy() for e in (self.last_prediction_ik_error_mm, self.last_command_ik_error_mm)),
+            prediction_ik_error_mm=self.last_prediction_ik_error_mm, command_ik_error_mm=self.last_command_ik_error_mm,
         )
         return actions
 
