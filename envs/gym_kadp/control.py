@@ -1,14 +1,18 @@
 """The action interface: absolute joint targets + a gripper command, made safe.
 
 Every action is checked (shape, finiteness) before anything moves; arm targets are then
-clipped to the joint limits and rate-limited to the arm's velocity limits relative to
-the previous command, so that whatever a policy outputs, what reaches the actuators is
-finite, inside the limits and reachable in one control period.
+rate-limited to the arm's velocity limits relative to the previous command and clamped to
+the joint limits, by the same rule the policy and its output safety step apply
+(:func:`lerobot_kadp.command_limits.safe_joint_chunk`), so that whatever a policy outputs,
+what reaches the actuators is finite, inside the limits and reachable in one control period.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
+
+from lerobot_kadp.command_limits import safe_joint_chunk
 
 GRIPPER_CLOSE_THRESHOLD = 0.5
 
@@ -35,6 +39,9 @@ class JointTargetController:
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.max_step = np.asarray(velocity_limits, dtype=np.float64) * control_period
+        self._lower_t, self._upper_t, self._max_step_t = (
+            torch.from_numpy(self.lower), torch.from_numpy(self.upper), torch.from_numpy(self.max_step)
+        )
         self.num_joints = len(self.lower)
         self.gripper_open = gripper_open
         self.gripper_closed = gripper_closed
@@ -65,9 +72,10 @@ class JointTargetController:
         if self._previous is None:
             raise RuntimeError("JointTargetController.reset() must be called before the first action")
         action = self.validate(action)
-        wanted = np.clip(action[: self.num_joints], self.lower, self.upper)
-        target = np.clip(wanted, self._previous - self.max_step, self._previous + self.max_step)
-        target = np.clip(target, self.lower, self.upper)
+        target = safe_joint_chunk(
+            torch.from_numpy(action[None, None, : self.num_joints]), self._lower_t, self._upper_t, self._max_step_t,
+            reference=torch.from_numpy(self._previous[None]),
+        )[0, 0].numpy()
         self._previous = target
         closed = action[self.num_joints] >= GRIPPER_CLOSE_THRESHOLD
         return target.copy(), self.gripper_closed if closed else self.gripper_open
