@@ -12,12 +12,16 @@ import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
 from lerobot_kadp.env_config import POINTCLOUD_KEY
+
+if TYPE_CHECKING:
+    from gym_kadp.experts.base import ScriptedExpert
 
 STATE_NAMES = [f"joint{i}" for i in range(1, 8)] + ["gripper_opening"]
 ACTION_NAMES = [f"joint{i}_target" for i in range(1, 8)] + ["gripper_close"]
@@ -109,7 +113,7 @@ def record(
     max_attempts: int | None = None,
     env_kwargs: dict | None = None,
     progress: bool = True,
-    expert=None,
+    expert: ScriptedExpert | None = None,
 ) -> dict:
     """Record until ``episodes`` successful episodes exist; returns the summary figures.
 
