@@ -51,6 +51,9 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         pointcloud_cameras: cameras the depth rays are cast from.
         pointcloud_resolution: (width, height) of each depth camera.
         include_robot: keep the robot's own surface in the point cloud.
+        object_point_share: share of the cloud's points reserved for the task's
+            manipulated objects (see :class:`~gym_kadp.pointcloud.RayCastPointCloud`);
+            None keeps the task's :attr:`default_object_point_share`.
         pixel_cameras: cameras rendered into ``pixels`` (and the first one by ``render``).
         image_size: (width, height) of rendered frames.
         render_mode: only ``"rgb_array"``.
@@ -68,6 +71,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         pointcloud_cameras: tuple[str, ...] = DEFAULT_POINTCLOUD_CAMERAS,
         pointcloud_resolution: tuple[int, int] = DEFAULT_POINTCLOUD_RESOLUTION,
         include_robot: bool = False,
+        object_point_share: float | None = None,
         pixel_cameras: tuple[str, ...] = (VIDEO_CAMERA,),
         image_size: tuple[int, int] = (256, 256),
         render_mode: str | None = "rgb_array",
@@ -90,8 +94,14 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         self.pointcloud_cameras = tuple(pointcloud_cameras)
         self.pointcloud_resolution = tuple(pointcloud_resolution)
         width, height = pointcloud_resolution
+        if object_point_share is None:
+            object_point_share = self.default_object_point_share
+        self.object_point_share = float(object_point_share)
+        object_bodies = [self.model.body(name).id for name in self.manipulated_bodies]
+        object_geoms = tuple(int(g) for g in np.flatnonzero(np.isin(self.model.geom_bodyid, object_bodies)))
         self.pointcloud_sensor = RayCastPointCloud(
-            self.model, tuple(pointcloud_cameras), width, height, num_points, groups
+            self.model, tuple(pointcloud_cameras), width, height, num_points, groups,
+            object_geoms=object_geoms, object_point_share=self.object_point_share,
         )
         self.pixel_cameras = tuple(pixel_cameras)
         for name in self.pixel_cameras:
@@ -126,6 +136,10 @@ class PandaTaskEnv(DescribedTask, gym.Env):
 
     manipulated_bodies: tuple[str, ...] = ()
     """Bodies the robot is meant to touch; contacts with them are not scene contacts."""
+
+    default_object_point_share: float = 0.0
+    """Share of the cloud reserved for :attr:`manipulated_bodies` unless the caller sets one:
+    non-zero where a small object would otherwise get a handful of points."""
 
     # ------------------------------------------------------------------ set-up
     def _index_robot(self) -> None:

@@ -4,6 +4,12 @@ Each camera casts one ray per pixel with ``mujoco.mj_multiRay`` against the geom
 that are part of the task (see :mod:`gym_kadp.scene`), so the floor, the table and (by
 default) the robot are segmented out for free. Hits from all cameras are merged and
 downsampled to a fixed number of points by farthest point sampling (fpsample).
+
+Farthest point sampling spreads points evenly over the surface the cameras see, so a
+small object next to a large fixture gets few of them (a 4 cm cube beside the cabinet of
+PutCubeInCabinet: about 8 of 256). A sensor can therefore reserve a share of its points
+for the task's manipulated objects, as a segmentation mask of the object would on a real
+robot; the rest still covers everything in view.
 """
 
 from __future__ import annotations
@@ -23,6 +29,10 @@ class RayCastPointCloud:
         num_points: points returned after farthest point sampling.
         geom_groups: the geom groups rays may hit.
         max_distance: hits farther than this from the camera are dropped (metres).
+        object_geoms: ids of the geoms of the task's manipulated objects.
+        object_point_share: share of ``num_points`` sampled from hits on ``object_geoms``
+            (in [0, 1]); the others are sampled from all the other hits. 0 samples the
+            whole view uniformly.
     """
 
     def __init__(
@@ -34,9 +44,15 @@ class RayCastPointCloud:
         num_points: int,
         geom_groups: tuple[int, ...],
         max_distance: float = 4.0,
+        object_geoms: tuple[int, ...] = (),
+        object_point_share: float = 0.0,
     ) -> None:
         if width < 1 or height < 1 or num_points < 1:
             raise ValueError(f"width, height and num_points must be positive, got {width}, {height}, {num_points}")
+        if not 0.0 <= object_point_share <= 1.0:
+            raise ValueError(f"object_point_share must be in [0, 1], got {object_point_share}")
+        if object_point_share > 0 and not object_geoms:
+            raise ValueError("object_point_share > 0 needs the geoms of the manipulated objects (object_geoms)")
         self._model = model
         self._camera_ids = []
         for name in camera_names:
@@ -50,6 +66,9 @@ class RayCastPointCloud:
         self._max_distance = max_distance
         self._mask = np.zeros(6, dtype=np.uint8)
         self._mask[list(geom_groups)] = 1
+        self._object_geom = np.zeros(model.ngeom, dtype=bool)
+        self._object_geom[list(object_geoms)] = True
+        self.object_points = int(round(object_point_share * num_points))
         self._local_directions = [self._pixel_directions(model.cam_fovy[i], width, height) for i in self._camera_ids]
         self._geom_id = np.zeros(self._rays, dtype=np.int32)
         self._distance = np.zeros(self._rays, dtype=np.float64)
@@ -81,8 +100,18 @@ class RayCastPointCloud:
 
     def __call__(self, data: mujoco.MjData) -> np.ndarray:
         """``(num_points, 3)`` float32 point cloud; zeros if no camera sees anything."""
-        points, _ = self.hits(data)
-        return downsample(points, self.num_points)
+        points, geoms = self.hits(data)
+        if self.object_points == 0:
+            return downsample(points, self.num_points)
+        on_object = self._object_geom[geoms]
+        objects, rest = points[on_object], points[~on_object]
+        if len(objects) == 0 or len(rest) == 0:
+            # Nothing to balance (the object is out of view or alone in it).
+            return downsample(points, self.num_points)
+        object_count = min(self.object_points, self.num_points - 1)
+        return np.concatenate(
+            [downsample(objects, object_count), downsample(rest, self.num_points - object_count)]
+        )
 
 
 def downsample(points: np.ndarray, count: int) -> np.ndarray:

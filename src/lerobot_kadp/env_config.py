@@ -54,6 +54,8 @@ class KADPEnvConfig(EnvConfig):
         pointcloud_cameras / pointcloud_resolution: the depth cameras rays are cast from;
             None keeps the task's own default (the one ``kadp-collect`` records with).
         include_robot: keep the robot's own surface in the point cloud.
+        object_point_share: share of the cloud's points sampled on the task's manipulated
+            objects; None keeps the task's default (the one ``kadp-collect`` records with).
         pixel_cameras: cameras rendered for ``pixels`` and for lerobot-eval's videos; every
             task's ``overview`` frames the whole arm and what decides the task.
         image_width / image_height: rendered frame size.
@@ -69,6 +71,7 @@ class KADPEnvConfig(EnvConfig):
     pointcloud_cameras: tuple[str, ...] | None = None
     pointcloud_resolution: tuple[int, int] | None = None
     include_robot: bool = False
+    object_point_share: float | None = None
     pixel_cameras: tuple[str, ...] = ("overview",)
     image_width: int = 256
     image_height: int = 256
@@ -84,6 +87,8 @@ class KADPEnvConfig(EnvConfig):
             raise SettingError(f"Unknown kadp task {self.task!r}; known tasks: {tasks}")
         if self.obs_type not in ("pointcloud", "pointcloud_pixels"):
             raise SettingError(f"obs_type must be 'pointcloud' or 'pointcloud_pixels', got {self.obs_type!r}")
+        if self.object_point_share is not None and not 0.0 <= self.object_point_share <= 1.0:
+            raise SettingError(f"object_point_share must be in [0, 1] (or unset), got {self.object_point_share}")
         if self.placement is not None and self.task != "PickCube-v0":
             raise SettingError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
         self.features = {
@@ -130,6 +135,8 @@ class KADPEnvConfig(EnvConfig):
         }
         if self.pointcloud_cameras is not None:
             kwargs["pointcloud_cameras"] = tuple(self.pointcloud_cameras)
+        if self.object_point_share is not None:
+            kwargs["object_point_share"] = float(self.object_point_share)
         if self.pointcloud_resolution is not None:
             kwargs["pointcloud_resolution"] = tuple(self.pointcloud_resolution)
         if self.placement is not None:

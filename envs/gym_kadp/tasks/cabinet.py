@@ -113,6 +113,10 @@ class PutCubeInCabinetEnv(PandaTaskEnv):
     task_description = "Pick up the red cube and put it at the back of the low cabinet."
     max_episode_steps = 200
     manipulated_bodies = ("cube",)
+    default_object_point_share = 0.5
+    """Half the cloud on the cube: spread evenly, the cabinet leaves it about 8 of 256
+    points, and a policy trained on those placed its grasp near the mean cube position
+    (``examples/results/put_cube_in_cabinet_diagnosis.md``)."""
 
     def __init__(self, **kwargs) -> None:
         self.cabinet = CABINET
