@@ -45,6 +45,25 @@ def test_collect_writes_a_dataset_lerobot_loads(tmp_path):
     assert set(np.unique(actions[:, 7])) <= {0.0, 1.0}
 
 
+def test_a_recording_is_not_topped_up_with_another_point_sampling(tmp_path):
+    from lerobot_kadp.recording import RecordingError, record
+
+    root = tmp_path / "pick"
+    small = {"pointcloud_resolution": (16, 16), "pointcloud_cameras": ("front",)}
+    first = record("PickCube-v0", 1, root, "local/test_share", num_points=64, progress=False,
+                   env_kwargs={**small, "object_point_share": 0.5})
+    assert first["episodes_kept"] == 1
+    sidecar = json.loads((root / "kadp_collect.json").read_text())
+    assert sidecar["settings"]["object_point_share"] == 0.5
+    with pytest.raises(RecordingError, match="object_point_share"):
+        record("PickCube-v0", 2, root, "local/test_share", num_points=64, progress=False, resume=True, env_kwargs=small)
+    # Nothing already written was lost, and the same settings continue it.
+    assert json.loads((root / "kadp_collect.json").read_text())["kept"] == 1
+    again = record("PickCube-v0", 2, root, "local/test_share", num_points=64, progress=False, resume=True,
+                   env_kwargs={**small, "object_point_share": 0.5})
+    assert again["episodes_kept"] == 2
+
+
 def test_collect_never_overwrites_and_resumes(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -71,6 +71,34 @@ def test_observation_matches_its_space_and_sees_the_cabinet(env):
     assert info["arm_scene_contacts"] == 0 and not info["is_success"]
 
 
+def cube_points(cloud: np.ndarray, cube: np.ndarray) -> int:
+    return int((np.abs(cloud - cube).max(axis=1) < CUBE_HALF_SIZE + 1e-3).sum())
+
+
+def test_half_the_cloud_lies_on_the_cube_by_default_and_uniform_sampling_is_one_flag_away():
+    kwargs = {"num_points": 256, "pointcloud_resolution": (48, 48)}
+    balanced = gym.make("gym_kadp/PutCubeInCabinet-v0", **kwargs)
+    uniform = gym.make("gym_kadp/PutCubeInCabinet-v0", object_point_share=0.0, **kwargs)
+    try:
+        observation, _ = balanced.reset(seed=1000)
+        cloud = observation["pointcloud"]
+        cube = balanced.unwrapped.cube_position
+        assert balanced.unwrapped.object_point_share == 0.5
+        assert cube_points(cloud, cube) >= 100  # 128 reserved; a few may be repeats of the same hit
+        # The other half still covers the cabinet, out to its back wall.
+        assert cloud[:, 0].max() > balanced.unwrapped.cabinet.back_x
+        spread, _ = uniform.reset(seed=1000)
+        assert cube_points(spread["pointcloud"], cube) < 30
+    finally:
+        balanced.close()
+        uniform.close()
+
+
+def test_an_object_point_share_outside_zero_one_is_refused():
+    with pytest.raises(ValueError, match=r"object_point_share must be in \[0, 1\]"):
+        gym.make("gym_kadp/PutCubeInCabinet-v0", num_points=64, object_point_share=1.5)
+
+
 def test_cabinet_is_a_fixture_not_a_manipulated_body(env):
     task = env.unwrapped
     assert task.manipulated_bodies == ("cube",)

@@ -39,6 +39,9 @@ class RecordingSettings:
     camera: str
     placement: str | None
     seed_start: int
+    object_point_share: float = 0.0
+    """The cloud's share on the manipulated objects: a recording made with another share
+    (another version of the task's default) must not be topped up with this one."""
 
 
 def dataset_features(num_points: int, video: bool, camera: str, image_size: tuple[int, int]) -> dict:
@@ -84,9 +87,11 @@ def open_dataset(repo_id: str, root: Path, settings: RecordingSettings, image_si
             )
         if progress is None:
             raise RecordingError(f"{root} holds files but no {PROGRESS_FILE}: not a kadp-collect recording")
-        if progress["settings"] != asdict(settings):
+        # Recordings from before a setting existed were made with its default.
+        recorded = {**asdict(RecordingSettings("", 0, False, "", None, 0)), **progress["settings"]}
+        if recorded != asdict(settings):
             raise RecordingError(
-                f"{root} was recorded with settings {progress['settings']}, not {asdict(settings)}; "
+                f"{root} was recorded with settings {recorded}, not {asdict(settings)}; "
                 "use the same options to continue it"
             )
         dataset = LeRobotDataset.resume(repo_id, root=root)
@@ -129,7 +134,6 @@ def record(
     if episodes < 1:
         raise RecordingError(f"--episodes must be >= 1, got {episodes}")
     expert = expert if expert is not None else make_expert(task)
-    settings = RecordingSettings(task, num_points, video, camera, placement, seed_start)
     kwargs = dict(env_kwargs or {})
     kwargs.update(num_points=num_points, pixel_cameras=(camera,))
     if video:
@@ -137,8 +141,14 @@ def record(
     if placement is not None:
         kwargs["placement"] = placement
     env = gym.make(f"gym_kadp/{task}", **kwargs)
+    share = float(getattr(env.unwrapped, "object_point_share", 0.0))
+    settings = RecordingSettings(task, num_points, video, camera, placement, seed_start, share)
     image_size = env.unwrapped.image_size
-    dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume)
+    try:
+        dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume)
+    except RecordingError:
+        env.close()
+        raise
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     started = time.perf_counter()
     session_attempts = session_kept = 0
