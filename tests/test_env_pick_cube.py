@@ -31,6 +31,33 @@ def test_reset_is_deterministic(env):
     assert not np.allclose(cube, env.unwrapped.cube_position)
 
 
+def test_episode_log_has_one_line_per_finished_episode(tmp_path):
+    import json
+
+    log = tmp_path / "episodes.jsonl"
+    environment = gym.make("gym_kadp/PickCube-v0", episode_log=str(log), **SMALL)
+    try:
+        expert = PickCubeExpert()
+        solved = run_episode(environment, expert, 7)
+        environment.reset(seed=8)  # ends episode 7: its line is written now
+        lines = [json.loads(line) for line in log.read_text().splitlines()]
+        assert lines == [{
+            "seed": 7, "steps": len(solved.actions), "success": True, "arm_scene_contact_steps": 0,
+            "robot_scene_contact_steps": 0, "max_arm_scene_contacts": 0,
+        }]
+        # A hand pressed down onto the table is a robot-scene contact, counted per step.
+        home = environment.unwrapped.home.copy()
+        reach = home.copy()
+        reach[1], reach[3] = 1.2, -0.9  # shoulder forward and elbow open: the hand goes into the table
+        for _ in range(25):
+            environment.step(np.append(reach, 0.0).astype(np.float32))
+    finally:
+        environment.close()  # ends episode 8
+    last = json.loads(log.read_text().splitlines()[-1])
+    assert last["seed"] == 8 and last["steps"] == 25 and not last["success"]
+    assert last["robot_scene_contact_steps"] > 0
+
+
 def test_cube_stays_inside_the_documented_square(env):
     for seed in range(20):
         env.reset(seed=seed)

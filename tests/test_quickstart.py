@@ -20,6 +20,10 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     assert result["video"].endswith(".mp4")
     assert result["chunk_metrics"]["chunks"] >= 1 and result["chunk_metrics"]["command_ik_error_mm_mean"] < 1.0
     assert json.loads((out / "result.json").read_text()) == result
+    # Contacts per evaluated episode come from the env's episode log, one line per seed.
+    contacts = result["contacts"]
+    assert contacts["episodes"] == 1 and [row[0] for row in contacts["per_episode"]] == [1000]
+    assert contacts["episodes_with_arm_contact"] in (0, 1)
     model = out / "train" / "checkpoints" / "last" / "pretrained_model"
     assert (model / "model.safetensors").is_file()
     train_config = json.loads((model / "train_config.json").read_text())

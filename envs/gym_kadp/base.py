@@ -16,6 +16,7 @@ import numpy as np
 from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
     DescribedTask,
+    EpisodeLog,
     OBS_TYPES,
     ContactMonitor,
     LazyRenderer,
@@ -58,6 +59,8 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         image_size: (width, height) of rendered frames.
         render_mode: only ``"rgb_array"``.
         cameras: the scene's camera set (positions and views).
+        episode_log: file that gets one JSON line per finished episode (seed, success,
+            contact counts; see :class:`~gym_kadp.interface.EpisodeLog`); None writes nothing.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_PERIOD))}
@@ -76,6 +79,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         image_size: tuple[int, int] = (256, 256),
         render_mode: str | None = "rgb_array",
         cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS,
+        episode_log: str | None = None,
     ) -> None:
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
@@ -121,6 +125,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         )
         self._steps = 0
         self.episode_seed: int | None = None
+        self.episode_log = EpisodeLog(episode_log)
 
     # ------------------------------------------------------------------ task hooks
     def _build_task(self, spec: mujoco.MjSpec) -> None:
@@ -171,6 +176,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         self.data.ctrl[self.finger_actuators] = GRIPPER_OPEN
         self._steps = 0
         self.contacts.reset()
+        self.episode_log.start(seed)
         return self._observation(), self._info(success=False)
 
     def step(self, action: np.ndarray):
@@ -180,7 +186,9 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         mujoco.mj_step(self.model, self.data, nstep=self._substeps)
         self._steps += 1
         success = bool(self._is_success())
-        return self._observation(), 0.0 + success, success, False, self._info(success)
+        info = self._info(success)
+        self.episode_log.step(info)
+        return self._observation(), 0.0 + success, success, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -189,6 +197,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
 
     def close(self) -> None:
         """Frees the GL context; call it (LeRobot's CLIs do) or teardown prints EGL errors."""
+        self.episode_log.flush()
         self._renderer.close()
 
     # ------------------------------------------------------------------ observation

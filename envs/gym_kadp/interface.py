@@ -158,3 +158,49 @@ class ContactMonitor:
             "arm_scene_contact_steps": self._steps["arm"],
             "robot_scene_contact_steps": self._steps["robot_scene"],
         }
+
+
+class EpisodeLog:
+    """One JSON line per finished episode (seed, steps, success, contact counts), appended to a file.
+
+    LeRobot's evaluation keeps success and reward per episode but drops the rest of
+    ``info``, and the contacts are the paper's failure mode for an end-effector policy
+    (the arm's body hitting the cabinet). An episode's line is written when the next
+    episode starts or the env closes, so vector-env autoresets and async workers need no
+    help: each line is one short append. Episodes that never stepped are not written.
+    """
+
+    def __init__(self, path: str | None) -> None:
+        self.path = path
+        self._seed: int | None = None
+        self._steps = 0
+        self._success = False
+        self._max_arm_contacts = 0
+        self._last_info: dict[str, Any] = {}
+
+    def start(self, seed: int | None) -> None:
+        self.flush()
+        self._seed, self._steps, self._success, self._max_arm_contacts, self._last_info = seed, 0, False, 0, {}
+
+    def step(self, info: dict[str, Any]) -> None:
+        self._steps += 1
+        self._success = self._success or bool(info.get("is_success", False))
+        self._max_arm_contacts = max(self._max_arm_contacts, int(info.get("arm_scene_contacts", 0)))
+        self._last_info = info
+
+    def flush(self) -> None:
+        if self.path is None or self._steps == 0:
+            return
+        import json
+
+        line = {
+            "seed": self._seed,
+            "steps": self._steps,
+            "success": self._success,
+            "arm_scene_contact_steps": int(self._last_info.get("arm_scene_contact_steps", 0)),
+            "robot_scene_contact_steps": int(self._last_info.get("robot_scene_contact_steps", 0)),
+            "max_arm_scene_contacts": self._max_arm_contacts,
+        }
+        with open(self.path, "a", encoding="utf-8") as stream:
+            stream.write(json.dumps(line) + "\n")
+        self._steps = 0

@@ -60,6 +60,8 @@ class KADPEnvConfig(EnvConfig):
             task's ``overview`` frames the whole arm and what decides the task.
         image_width / image_height: rendered frame size.
         episode_length: override of the task's step limit (None keeps it).
+        episode_log: a file that gets one JSON line per finished episode (seed, success,
+            steps with arm-scene and robot-scene contact), which lerobot-eval does not keep.
         placement: PickCube only: ``demo5``, ``demo13`` or ``eval25`` pins the cube to the
             paper's placement protocol (episode seed i uses position i modulo the set).
     """
@@ -78,6 +80,7 @@ class KADPEnvConfig(EnvConfig):
     render_mode: str = "rgb_array"
     episode_length: int | None = None
     placement: str | None = None
+    episode_log: str | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -141,6 +144,8 @@ class KADPEnvConfig(EnvConfig):
             kwargs["pointcloud_resolution"] = tuple(self.pointcloud_resolution)
         if self.placement is not None:
             kwargs["placement"] = self.placement
+        if self.episode_log is not None:
+            kwargs["episode_log"] = str(self.episode_log)
         if self.episode_length is not None:
             kwargs["max_episode_steps"] = self.episode_length
         return kwargs

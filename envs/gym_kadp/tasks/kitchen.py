@@ -40,6 +40,7 @@ from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BOD
 from gym_kadp.control import JointTargetController
 from gym_kadp.interface import (
     DescribedTask,
+    EpisodeLog,
     OBS_TYPES,
     ContactMonitor,
     LazyRenderer,
@@ -164,6 +165,8 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         image_size: (width, height) of rendered frames.
         render_mode: only ``"rgb_array"`` or None.
         cameras: the camera set, poses in the base frame.
+        episode_log: file that gets one JSON line per finished episode (see
+            :class:`~gym_kadp.interface.EpisodeLog`); None writes nothing.
         init_joint_noise: half-width (rad) of the seeded uniform offset added to the arm's
             start joints; 0 starts exactly from FrankaKitchen's initial state.
     """
@@ -188,6 +191,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         render_mode: str | None = "rgb_array",
         cameras: tuple[CameraSpec, ...] = KITCHEN_CAMERAS,
         init_joint_noise: float = 0.05,
+        episode_log: str | None = None,
     ) -> None:
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
@@ -235,6 +239,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         )
         self.home = self.data.qpos[:NUM_ARM_JOINTS].copy()
         self._steps = 0
+        self.episode_log = EpisodeLog(episode_log)
 
     # ------------------------------------------------------------------ set-up
     def _index_robot(self) -> None:
@@ -274,6 +279,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         self.controller.reset(start)
         self._steps = 0
         self.contacts.reset()
+        self.episode_log.start(seed)
         return self._observation(), self._info(success=False)
 
     def step(self, action: np.ndarray):
@@ -283,7 +289,9 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         _, _, _, _, kitchen_info = self.kitchen.step(self.velocity_action(target))
         self._steps += 1
         success = self.kitchen_task in kitchen_info["episode_task_completions"]
-        return self._observation(), float(success), success, False, self._info(success)
+        info = self._info(success)
+        self.episode_log.step(info)
+        return self._observation(), float(success), success, False, info
 
     def gravity_offset(self) -> np.ndarray:
         """How far past a joint target the actuators must aim to hold the arm there.
@@ -306,6 +314,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         return self._render_camera(self.pixel_cameras[0])
 
     def close(self) -> None:
+        self.episode_log.flush()
         self._renderer.close()
         self.kitchen.close()
 

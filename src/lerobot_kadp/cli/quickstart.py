@@ -70,6 +70,35 @@ def _episode_successes(info: dict) -> list[bool]:
     return [bool(x) for task in info.get("per_task", []) for x in task.get("metrics", {}).get("successes", [])]
 
 
+def contact_summary(episode_log: Path, seeds: range) -> dict | None:
+    """Arm-scene and robot-scene contacts over the evaluated episodes, from the env's episode log.
+
+    Only the lines of the evaluated seeds count (a vector env's autoreset starts unseeded
+    episodes that lerobot-eval never scores), the last one per seed.
+    """
+    if not episode_log.is_file():
+        return None
+    episodes = {}
+    for line in episode_log.read_text().splitlines():
+        record = json.loads(line)
+        if record.get("seed") in seeds:
+            episodes[record["seed"]] = record
+    if not episodes:
+        return None
+    records = list(episodes.values())
+    arm = [r["arm_scene_contact_steps"] for r in records]
+    return {
+        "episodes": len(records),
+        "episodes_with_arm_contact": sum(steps > 0 for steps in arm),
+        "arm_contact_steps_mean": round(sum(arm) / len(arm), 2),
+        "episodes_with_robot_contact": sum(r["robot_scene_contact_steps"] > 0 for r in records),
+        "robot_contact_steps_mean": round(sum(r["robot_scene_contact_steps"] for r in records) / len(records), 2),
+        "per_episode": [
+            [r["seed"], r["arm_scene_contact_steps"], r["robot_scene_contact_steps"]] for r in sorted(records, key=lambda r: r["seed"])
+        ],
+    }
+
+
 def _logged_samples_per_second(log: Path) -> float | None:
     """The median of lerobot-train's logged ``smp/s`` figures, if it logged any."""
     values = [float(part.split(":", 1)[1]) for part in log.read_text().split() if part.startswith("smp/s:")]
@@ -154,11 +183,13 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
     eval_dir = args.output / "eval"
+    episode_log = args.output / "eval_episodes.jsonl"
+    episode_log.unlink(missing_ok=True)
     _run(
         [
             str(bin_dir / "lerobot-eval"), f"--policy.path={train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
-            *eval_flags, f"--eval.n_episodes={args.eval_episodes}", f"--seed={EVAL_SEED}", "--policy.device=cpu",
-            f"--output_dir={eval_dir}",
+            *eval_flags, f"--env.episode_log={episode_log}", f"--eval.n_episodes={args.eval_episodes}",
+            f"--seed={EVAL_SEED}", "--policy.device=cpu", f"--output_dir={eval_dir}",
         ],
         args.output / "eval.log",
     )
@@ -181,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         "training_samples_per_s": _logged_samples_per_second(args.output / "train.log"),
         "video": str(videos[0]) if videos else None,
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
+        "contacts": contact_summary(episode_log, range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
         "minutes": round((time.perf_counter() - started) / 60, 1),
     }
     (args.output / "result.json").write_text(json.dumps(result, indent=2))
