@@ -161,3 +161,27 @@ def test_expert_grasps_the_handle_and_opens_the_door(env, expert, seed):
     assert record.infos[-1]["robot_scene_contact_steps"] == 0
     actions = np.asarray(record.actions)
     assert np.all(np.isfinite(actions)) and env.action_space.contains(actions[-1])
+
+
+def test_the_fingers_squeeze_the_bar_like_a_real_gripper(env, expert):
+    """A few newtons of grip let a slightly-off pull draw the bar out; a real Panda grips with 20-70 N."""
+    import mujoco
+
+    door = env.unwrapped
+    squeeze = []
+
+    def on_step(observation, action):
+        if door.hinge_angle > np.deg2rad(5.0):
+            force = np.zeros(6)
+            total = 0.0
+            fingers = {door.model.body(name).id for name in ("panda0_leftfinger", "panda0_rightfinger")}
+            handle = door.model.body("door_handle").id
+            for index, contact in enumerate(door.data.contact[: door.data.ncon]):
+                bodies = {int(door.model.geom_bodyid[contact.geom1]), int(door.model.geom_bodyid[contact.geom2])}
+                if handle in bodies and bodies & fingers:
+                    mujoco.mj_contactForce(door.model, door.data, index, force)
+                    total += abs(force[0])  # normal force
+            squeeze.append(total)
+
+    assert run_episode(env, expert, 3, on_step).success
+    assert np.median(squeeze) > 30.0  # both fingers together, newtons

@@ -72,6 +72,8 @@ def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     assert "'placement': 'eval25'" in (run_dir / "eval.log").read_text()  # evaluated on the 25-position grid
     report = (out / "results.md").read_text()
     assert "| PickCube5-v0 | DP3-Joint |" in report and (out / "success.png").is_file()
+    row = next(line for line in report.splitlines() if line.startswith("| PickCube5-v0 | DP3-Joint |"))
+    assert f"| {result['contacts']['episodes_with_arm_contact']}/1 |" in row  # arm-scene contacts, per episode
     assert "heatmap_PickCube5-v0.png" in report and (out / "heatmap_PickCube5-v0.png").is_file()
     again = run(*args, timeout=300)
     assert again.returncode == 0 and "1 of 1 runs already finished; 0 to go" in again.stdout

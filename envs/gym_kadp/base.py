@@ -243,6 +243,19 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         return {"is_success": success, **self.contacts.info(self.data)}
 
     # ------------------------------------------------------------------ helpers for tasks
+    def set_finger_stiffness(self, stiffness: float) -> None:
+        """Stiffness (N/m) of the two finger position servos, so of the grip on a held object.
+
+        The Panda model's 500 N/m squeezes a 2 cm bar with about 5 N per finger, far below
+        a real Panda gripper's grasp (20-70 N); a task whose object resists being moved
+        (a damped door) raises it. The force limit of the model (70 N) still holds.
+        """
+        if not stiffness > 0:
+            raise ValueError(f"finger stiffness must be > 0 N/m, got {stiffness}")
+        for actuator in self.finger_actuators:
+            self.model.actuator_gainprm[actuator, 0] = stiffness
+            self.model.actuator_biasprm[actuator, 1] = -stiffness
+
     def body_contact(self, body_a: str, body_b: str) -> bool:
         a, b = self.model.body(body_a).id, self.model.body(body_b).id
         for contact in self.data.contact[: self.data.ncon]:

@@ -129,8 +129,8 @@ def results_table(results: list[dict]) -> str:
     """Markdown: one row per task and variant, success mean ± std over training seeds, the paper beside."""
     lines = [
         "| task | variant | success % (mean ± std) | seeds | per seed | eval episodes | IK error mm (prediction) "
-        "| chunk s | train samples/s | paper (real robot) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| episodes with arm-scene contact | chunk s | train samples/s | paper (real robot) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     by_cell: dict[tuple[str, str], list[dict]] = {}
     for result in results:
@@ -143,11 +143,14 @@ def results_table(results: list[dict]) -> str:
                   and m.get("prediction_ik_error_mm_mean") is not None]
         chunk = [m["inference_s_per_chunk_median"] for r in runs if (m := r.get("chunk_metrics") or {})]
         speed = [r["training_samples_per_s"] for r in runs if r.get("training_samples_per_s")]
+        contacts = [c for r in runs if (c := r.get("contacts"))]
+        touched = (f"{sum(c['episodes_with_arm_contact'] for c in contacts)}/{sum(c['episodes'] for c in contacts)}"
+                   if contacts else "-")
         paper = PAPER_REAL_ROBOT.get(task, {}).get(variant)
         lines.append(
             f"| {task} | {variant} | {_mean_std(success)} | {len(runs)} | "
             f"{', '.join(f'{s:.0f}' for s in success)} | {runs[0]['eval_episodes']} | "
-            f"{f'{statistics.mean(errors):.3g}' if errors else '-'} | "
+            f"{f'{statistics.mean(errors):.3g}' if errors else '-'} | {touched} | "
             f"{f'{statistics.median(chunk):.3f}' if chunk else '-'} | "
             f"{f'{statistics.median(speed):.0f}' if speed else '-'} | "
             f"{f'{paper[0]}/{paper[1]}' if paper else '-'} |"

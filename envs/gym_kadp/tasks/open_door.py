@@ -19,6 +19,9 @@ The ranges keep the whole arc inside the arm's comfortable workspace: a Panda ho
 vertical bar this low reaches it best when its gripper points to the right of the line
 from its base to the bar; these door poses start there and opening only adds to it.
 
+The fingers grip harder than the Panda model's default (:data:`FINGER_STIFFNESS`), as a
+real gripper closing on a handle would.
+
 Success: the hinge angle exceeds ``SUCCESS_ANGLE`` = 30 degrees (0 is closed). The hinge
 is damped, so a door swings only while it is pulled and a near miss stays a miss.
 """
@@ -35,6 +38,11 @@ DOOR_X_RANGE = (0.60, 0.70)
 DOOR_Y_RANGE = (0.05, 0.20)
 DOOR_YAW_RANGE = (np.deg2rad(-25.0), 0.0)
 SUCCESS_ANGLE = np.deg2rad(30.0)
+
+FINGER_STIFFNESS = 2000.0
+"""N/m: about 22 N per finger on the bar (the model's default gives 5 N). With 5 N, a
+policy whose pull strayed a few millimetres off the door's arc drew the bar out of the
+fingers mid-swing (``examples/results/open_door_diagnosis.md``)."""
 
 PANEL_WIDTH = 0.26
 PANEL_HEIGHT = 0.50
@@ -81,6 +89,7 @@ class OpenDoorEnv(PandaTaskEnv):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
+        self.set_finger_stiffness(FINGER_STIFFNESS)
         self._door_body = self.model.body("door").id
         hinge = self.model.joint("door_hinge")
         self._hinge_qpos = int(self.model.jnt_qposadr[hinge.id])
