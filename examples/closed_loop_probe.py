@@ -1,0 +1,124 @@
+"""Closed-loop probe of a checkpoint: where its grasp lands and whether it keeps hold.
+
+The smallest experiments behind ``examples/results/put_cube_in_cabinet_diagnosis.md`` and
+``open_door_diagnosis.md``. The policy and its processors are loaded as lerobot-eval loads
+them and run on the given seeds; per episode the probe prints
+
+* when the policy first commands the gripper closed, where the gripper site is then and
+  where the task's object is (PutCubeInCabinet: the cube at reset; OpenDoor: the handle);
+* OpenDoor only: the largest hinge angle and the steps during which both fingers touched
+  the handle, so a grasp that slips mid-swing shows;
+
+and at the end, for PutCubeInCabinet, the slope of grasp position against cube position
+per axis (1: the grasp follows the cube; 0: it ignores it). ``--finger-stiffness`` replays
+the same checkpoint with another grip (N/m of the finger servos), to tell a grasp that
+slips from a pull that goes astray.
+
+    python examples/closed_loop_probe.py CHECKPOINT_DIR --task OpenDoor-v0 --seeds 1000-1009
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+FINGERS = ("panda0_leftfinger", "panda0_rightfinger")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``1000-1009`` or ``0,3,1002``."""
+    if "-" in text:
+        first, last = (int(part) for part in text.split("-"))
+        return list(range(first, last + 1))
+    return [int(part) for part in text.split(",")]
+
+
+def load(checkpoint: str, task: str, num_points: int):
+    """Policy and the four processors, exactly as lerobot-eval builds them."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.envs.factory import make_env_config, make_env_pre_post_processors
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    register_third_party_plugins()
+    env_config = make_env_config("kadp", task=task, num_points=num_points)
+    config = PreTrainedConfig.from_pretrained(checkpoint)
+    config.pretrained_path, config.device = checkpoint, "cpu"
+    policy = make_policy(cfg=config, env_cfg=env_config)
+    policy.eval()
+    pre, post = make_pre_post_processors(
+        policy_cfg=config, pretrained_path=checkpoint, preprocessor_overrides={"device_processor": {"device": "cpu"}}
+    )
+    env_pre, _ = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=config)
+    return policy, pre, post, env_pre
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", help="a pretrained_model folder")
+    parser.add_argument("--task", choices=["PutCubeInCabinet-v0", "OpenDoor-v0"], required=True)
+    parser.add_argument("--seeds", default="1000-1009")
+    parser.add_argument("--num-points", type=int, default=256)
+    parser.add_argument("--finger-stiffness", type=float, default=None)
+    parser.add_argument("--object-point-share", type=float, default=None,
+                        help="the cloud's share on the object the checkpoint was trained with (default: the task's)")
+    args = parser.parse_args()
+
+    import gym_kadp  # noqa: F401
+    from lerobot.envs.utils import preprocess_observation
+
+    policy, pre, post, env_pre = load(args.checkpoint, args.task, args.num_points)
+    env_kwargs = {} if args.object_point_share is None else {"object_point_share": args.object_point_share}
+    env = gym.make(f"gym_kadp/{args.task}", num_points=args.num_points, **env_kwargs)
+    task = env.unwrapped
+    if args.finger_stiffness is not None:
+        task.set_finger_stiffness(args.finger_stiffness)
+    site = task.model.site("end_effector").id
+    door = args.task == "OpenDoor-v0"
+    rows = []
+    for seed in parse_seeds(args.seeds):
+        observation, _ = env.reset(seed=seed)
+        policy.reset()
+        target = task.cube_position.copy() if not door else None
+        row = {"seed": seed, "success": False}
+        held_steps, largest = [], 0.0
+        for step in range(task.max_episode_steps):
+            batch = {k: (v[None] if isinstance(v, np.ndarray) else v) for k, v in observation.items()}
+            with torch.no_grad():
+                action = post(policy.select_action(pre(env_pre(preprocess_observation(batch))))).numpy()[0]
+            if "grasp_step" not in row and action[-1] > 0.5 and step > 3:
+                grasp = task.data.site_xpos[site].copy()
+                target = task.handle_position.copy() if door else target
+                row.update(grasp_step=step, site_mm=np.round(grasp * 1000).tolist(),
+                           site_minus_object_mm=np.round((grasp - target) * 1000).tolist())
+                if not door:
+                    row["cube_mm"] = np.round(target * 1000).tolist()
+            observation, _, terminated, truncated, info = env.step(action)
+            if door:
+                largest = max(largest, task.hinge_angle)
+                if all(task.body_contact("door_handle", finger) for finger in FINGERS):
+                    held_steps.append(step)
+            if terminated or truncated:
+                row["success"] = bool(info["is_success"])
+                break
+        if door:
+            row.update(max_hinge_deg=round(float(np.rad2deg(largest)), 1),
+                       held_steps=[held_steps[0], held_steps[-1], len(held_steps)] if held_steps else None)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    summary = {"episodes": len(rows), "successes": sum(r["success"] for r in rows)}
+    grasped = [r for r in rows if "cube_mm" in r]
+    if len(grasped) > 2:
+        cube, grasp = np.array([r["cube_mm"] for r in grasped]), np.array([r["site_mm"] for r in grasped])
+        for axis, name in enumerate("xy"):
+            summary[f"grasp_vs_cube_slope_{name}"] = round(float(np.polyfit(cube[:, axis], grasp[:, axis], 1)[0]), 2)
+            summary[f"grasp_miss_mm_{name}"] = round(float(np.abs(grasp[:, axis] - cube[:, axis]).mean()), 1)
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
