@@ -11,6 +11,7 @@ from a ``preset`` (``cpu`` fits a 2-core laptop, ``paper`` assumes a GPU).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from lerobot.configs import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
@@ -19,7 +20,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_kadp.errors import SettingError
 from lerobot_kadp.optimizer import KADPAdamWConfig
-from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots
+from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots, register_description
 
 POLICY_TYPE = "kadp"
 POINTCLOUD_KEY = "observation.pointcloud"
@@ -57,9 +58,17 @@ class KADPConfig(PreTrainedConfig):
     """Settings of a KADP policy.
 
     Args:
-        robot: name of the arm description the node features are computed for.
-        nodes: node set on the arm body that represents state and action (``node8`` is
-            the paper's default, ``node5`` and ``node3`` its ablations).
+        robot: name of the arm description the node features are computed for: a
+            built-in arm (``panda``, ``so101``) or the one ``robot_file`` describes.
+        nodes: node set on the arm body that represents state and action; unset, the
+            arm's default (the Panda's ``node8``, the paper's default, whose ablations are
+            ``node5`` and ``node3``; the SO-101's ``node6``).
+        robot_file: a JSON file describing an arm that is not built in (model file,
+            joints, frozen joints, gripper frame, node sets; see README "Adding an arm").
+            It is read once and embedded in ``robot_description``, then cleared, so the
+            checkpoint carries the arm and needs no file on the machine that loads it.
+        robot_description: the embedded description (written by the config itself from
+            ``robot_file``; a checkpoint's copy is what ``from_pretrained`` rebuilds).
         n_obs_steps: observation history length T_o.
         horizon: action prediction horizon T_a (divisible by 2 ** (len(down_dims) - 1)).
         n_action_steps: actions executed per prediction T_e (<= horizon - n_obs_steps + 1).
@@ -89,9 +98,10 @@ class KADPConfig(PreTrainedConfig):
             same network (same weights, same results): about 30% less time per denoising
             step on a CPU, where Python dispatch dominates at batch 1. False runs eagerly.
         workspace_low / workspace_high: the box the single isotropic affine map takes to
-            about [-1, 1]; point cloud and nodes share it.
-        gripper_max_opening: finger distance (m) of the fully open gripper; the observed
-            opening is scaled by it.
+            about [-1, 1]; point cloud and nodes share it. Unset, the arm's own box.
+        gripper_max_opening: the state's gripper opening when fully open (the Panda's
+            finger distance, 0.08 m); the observed opening is scaled by it. Unset, the
+            arm's own value.
         control_fps: rate at which commands are sent (gym_kadp runs at 10 Hz); with the
             arm's speed limits it sets the largest joint change per command.
         preset: ``cpu`` or ``paper``; fills ``encoder_dims``, ``encoder_out_dim``,
@@ -117,7 +127,9 @@ class KADPConfig(PreTrainedConfig):
     """
 
     robot: str = "panda"
-    nodes: str = "node8"
+    nodes: str | None = None
+    robot_file: str | None = None
+    robot_description: dict[str, Any] | None = None
     n_obs_steps: int = 2
     horizon: int = 8
     n_action_steps: int = 4
@@ -133,9 +145,9 @@ class KADPConfig(PreTrainedConfig):
     ik_mlp_steps: int = 6000
     ik_mlp_batch_size: int = 1024
 
-    workspace_low: tuple[float, float, float] = (-0.4, -0.8, -0.1)
-    workspace_high: tuple[float, float, float] = (1.1, 0.8, 1.3)
-    gripper_max_opening: float = 0.08
+    workspace_low: tuple[float, float, float] | None = None
+    workspace_high: tuple[float, float, float] | None = None
+    gripper_max_opening: float | None = None
     control_fps: float = 10.0
 
     preset: str = "cpu"
@@ -169,8 +181,21 @@ class KADPConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        self._resolve_robot_description()
         if self.robot not in known_robots():
-            raise SettingError(f"Unknown robot {self.robot!r}; known robots: {known_robots()}")
+            raise SettingError(
+                f"Unknown robot {self.robot!r}; known robots: {known_robots()} "
+                "(describe another arm in a JSON file and pass --policy.robot_file=PATH)"
+            )
+        description = get_description(self.robot)
+        if self.nodes is None:
+            self.nodes = description.node_set_default
+        if self.gripper_max_opening is None:
+            self.gripper_max_opening = description.gripper_max_opening
+        if self.workspace_low is None:
+            self.workspace_low = tuple(description.workspace_low)
+        if self.workspace_high is None:
+            self.workspace_high = tuple(description.workspace_high)
         if self.nodes not in known_node_sets(self.robot):
             raise SettingError(
                 f"Unknown node set {self.nodes!r} for robot {self.robot!r}; "
@@ -238,6 +263,50 @@ class KADPConfig(PreTrainedConfig):
                 f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
                 f"got {self.num_inference_steps}"
             )
+
+    def _resolve_robot_description(self) -> None:
+        """Read ``robot_file`` into ``robot_description``, and make that description known by name."""
+        from lerobot_kadp.kinematics.description_io import (
+            DescriptionError,
+            description_from_dict,
+            description_to_dict,
+            read_description_file,
+        )
+
+        try:
+            if self.robot_file:
+                description = read_description_file(self.robot_file)
+                self.robot_description = description_to_dict(description)
+                self.robot_file = None
+            elif self.robot_description:
+                description = description_from_dict(self.robot_description)
+            else:
+                return
+            register_description(description)
+        except (DescriptionError, ValueError, FileNotFoundError) as error:
+            raise SettingError(f"robot description: {error}") from None
+        self.robot = description.name
+
+    def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
+        """Check a dataset's feature names against the arm's convention (LeRobot calls this in training).
+
+        An arm with a :class:`~lerobot_kadp.kinematics.convention.JointConvention` (the
+        SO-101: ``shoulder_pan.pos`` ... in degrees, ``gripper.pos`` 0-100) reads datasets
+        in that convention; a dataset whose ``observation.state`` or ``action`` names other
+        joints, or the same in another order, would be converted wrongly, so it is refused.
+        """
+        convention = get_description(self.robot).convention
+        if convention is None:
+            return
+        for key, expected in ((OBS_STATE, convention.state_names), (ACTION, convention.action_names)):
+            names = (features.get(key) or {}).get("names")
+            if isinstance(names, dict):  # LeRobot also writes {"motors": [...]}
+                names = next(iter(names.values()), None)
+            if names is not None and list(names) != list(expected):
+                raise SettingError(
+                    f"Dataset feature '{key}' names {list(names)}, but robot {self.robot!r} expects "
+                    f"{list(expected)}, in this order (the names of its joint convention)"
+                )
 
     def max_joint_step(self, velocity_limits) -> list[float]:
         """Largest joint change per command (rad): speed limit times one control period."""

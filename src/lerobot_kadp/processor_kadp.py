@@ -49,6 +49,10 @@ from lerobot_kadp.arm_features import (
 )
 from lerobot_kadp.command_limits import binary_gripper, safe_joint_chunk
 from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.joint_convention_processor import (
+    KADPJointCommandConventionProcessorStep,
+    KADPJointConventionProcessorStep,
+)
 from lerobot_kadp.kinematics import load_robot
 
 SAFETY_STEP_NAME = "kadp_action_safety_processor"
@@ -237,13 +241,17 @@ def make_kadp_pre_post_processors(
     """(preprocessor, postprocessor) for a KADP policy.
 
     ``dataset_stats`` is accepted for LeRobot's factory; with KADP's identity
-    normalisation mapping the statistics never change a value.
+    normalisation mapping the statistics never change a value. An arm whose description
+    has a joint convention (the SO-101's degrees and 0-100 gripper) gets a conversion step
+    on each side (:mod:`lerobot_kadp.joint_convention_processor`); others get none.
     """
     steps = make_default_policy_processor_steps(config, dataset_stats)
+    to_internal = KADPJointConventionProcessorStep.for_robot(config.robot, config.gripper_max_opening)
+    to_robot = KADPJointCommandConventionProcessorStep.for_robot(config.robot)
     return make_policy_processor_pipelines(
         input_steps=[
             steps.rename_observations, steps.add_batch_dim, PointCloudBatchProcessorStep(), steps.to_device,
-            KADPArmFeaturesProcessorStep.from_config(config), steps.normalize,
+            *([to_internal] if to_internal else []), KADPArmFeaturesProcessorStep.from_config(config), steps.normalize,
         ],
-        output_steps=[steps.unnormalize, make_safety_step(config), steps.to_cpu],
+        output_steps=[steps.unnormalize, make_safety_step(config), *([to_robot] if to_robot else []), steps.to_cpu],
     )

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from lerobot_kadp.kinematics.convention import JointConvention
+
 
 END_EFFECTOR_NODE_SET = "end_effector"
 """Reserved node-set name: the three points of a description's :class:`EndEffectorFrame`."""
@@ -70,10 +72,13 @@ class RobotDescription:
 
     Args:
         name: registry name, e.g. ``"panda"``.
-        asset_package: installed Python package that ships the model files.
+        asset_package: installed Python package that ships the model files; empty for a
+            description whose ``mjcf`` is self-contained (no includes, no meshes), as one
+            read from a JSON file or a checkpoint is.
         asset_dir: folder inside that package against which ``mjcf`` resolves includes.
-        mjcf: a small MJCF document; its ``<include file=...>`` elements are inlined from
-            ``asset_dir`` so that the model is read from the installed package, never copied.
+        mjcf: a small MJCF document, or the name of an MJCF file inside ``asset_dir``; its
+            ``<include file=...>`` elements are inlined from ``asset_dir`` so that the model
+            is read from the installed package, never copied.
         mesh_dirs: folders (relative to ``asset_dir``) whose files are given to MuJoCo as
             assets (meshes referenced by the model).
         base_body: the body whose frame is the robot's base frame (the world origin).
@@ -89,6 +94,17 @@ class RobotDescription:
             unique answer, and the paper runs them without constraints.
         end_effector: the gripper's frame, for the end-effector baselines; None if the
             arm does not offer them.
+        default_node_set: the node set used when none is named; empty means the first
+            determining node set (else the first node set).
+        gripper_pads: the points where the gripper touches what it holds (with the frozen
+            gripper's opening); generated node sets end with them.
+        gripper_max_opening: the state's gripper opening when fully open, in the units the
+            kinematics core reads it in (metres between the Panda's fingers).
+        workspace_low / workspace_high: the default box of the one affine map shared by
+            point cloud and nodes: about what the arm reaches.
+        convention: units and names of the robot's own joint interface and datasets
+            (see :class:`~lerobot_kadp.kinematics.convention.JointConvention`); None means
+            they are the kinematics core's own (radians, opening, command).
     """
 
     name: str
@@ -104,6 +120,21 @@ class RobotDescription:
     frozen_joints: dict[str, float] = field(default_factory=dict)
     end_effector: EndEffectorFrame | None = None
     determining_node_sets: tuple[str, ...] = ()
+    default_node_set: str = ""
+    gripper_pads: tuple[NodeSpec, ...] = ()
+    gripper_max_opening: float = 0.08
+    workspace_low: tuple[float, float, float] = (-0.4, -0.8, -0.1)
+    workspace_high: tuple[float, float, float] = (1.1, 0.8, 1.3)
+    convention: JointConvention | None = None
+
+    @property
+    def node_set_default(self) -> str:
+        """The node set used when none is named (see ``default_node_set``)."""
+        if self.default_node_set:
+            return self.default_node_set
+        if self.determining_node_sets:
+            return self.determining_node_sets[0]
+        return next(iter(self.node_sets), "")
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.determining_node_sets) - set(self.node_sets))
@@ -120,3 +151,21 @@ class RobotDescription:
                 raise ValueError(f"Robot {self.name!r}: node set {set_name!r} repeats a node name")
         if END_EFFECTOR_NODE_SET in self.node_sets:
             raise ValueError(f"Robot {self.name!r}: the node set name {END_EFFECTOR_NODE_SET!r} is reserved")
+        if self.default_node_set and self.default_node_set not in self.node_sets:
+            raise ValueError(
+                f"Robot {self.name!r}: default_node_set {self.default_node_set!r} is not one of {sorted(self.node_sets)}"
+            )
+        if not self.gripper_max_opening > 0:
+            raise ValueError(f"Robot {self.name!r}: gripper_max_opening must be > 0, got {self.gripper_max_opening}")
+        if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or not all(
+            high > low for low, high in zip(self.workspace_low, self.workspace_high)
+        ):
+            raise ValueError(
+                f"Robot {self.name!r}: workspace_low/high need 3 values each with low < high, "
+                f"got {self.workspace_low} and {self.workspace_high}"
+            )
+        if self.convention is not None and self.convention.num_joints != n:
+            raise ValueError(
+                f"Robot {self.name!r}: its convention describes {self.convention.num_joints} joints, "
+                f"the description {n} ({list(self.joint_names)})"
+            )

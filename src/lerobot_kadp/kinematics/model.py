@@ -70,6 +70,16 @@ def _walk_files(folder: Path, prefix: str) -> dict[str, bytes]:
     return files
 
 
+def _main_document(description: RobotDescription, root: Path) -> str:
+    """``mjcf`` itself, or the file it names inside ``asset_dir`` (a model shipped whole)."""
+    if description.mjcf.lstrip().startswith("<"):
+        return description.mjcf
+    path = root / description.mjcf.strip()
+    if not path.is_file():
+        raise FileNotFoundError(f"Robot {description.name!r}: model file {description.mjcf!r} not found in {root}")
+    return path.read_text()
+
+
 _SOURCES_CACHE: dict[str, tuple[str, dict[str, bytes]]] = {}
 
 
@@ -77,15 +87,20 @@ def model_sources(description: RobotDescription) -> tuple[str, dict[str, bytes]]
     """The robot's MJCF text (includes inlined) and its mesh assets, by file name.
 
     Read once per process and robot: the meshes are a few MB that every model build needs.
+    A description without ``asset_package`` carries its whole (geometry-free) model in
+    ``mjcf``, as one read from JSON does: nothing is read from disk.
     """
-    if description.name not in _SOURCES_CACHE:
+    if not description.asset_package:
+        return description.mjcf, {}
+    key = f"{description.name}|{description.asset_package}|{description.asset_dir}"
+    if key not in _SOURCES_CACHE:
         root = _asset_root(description)
-        xml = _inline_includes(description.mjcf, root)
+        xml = _inline_includes(_main_document(description, root), root)
         assets: dict[str, bytes] = {}
         for mesh_dir in description.mesh_dirs:
             assets.update(_walk_files(root.joinpath(mesh_dir), mesh_dir))
-        _SOURCES_CACHE[description.name] = (xml, assets)
-    return _SOURCES_CACHE[description.name]
+        _SOURCES_CACHE[key] = (xml, assets)
+    return _SOURCES_CACHE[key]
 
 
 def load_robot_spec(description: RobotDescription) -> mujoco.MjSpec:

@@ -95,4 +95,6 @@ PANDA = RobotDescription(
         "node3": _node_set("j6", "finger_left", "finger_right"),
     },
     determining_node_sets=("node8",),
+    default_node_set="node8",
+    gripper_pads=_node_set("finger_left", "finger_right"),
 )

@@ -4,8 +4,26 @@ from __future__ import annotations
 
 from lerobot_kadp.kinematics.description import END_EFFECTOR_NODE_SET, NodeSpec, RobotDescription
 from lerobot_kadp.kinematics.panda import PANDA
+from lerobot_kadp.kinematics.so101 import SO101
 
-_ROBOTS: dict[str, RobotDescription] = {PANDA.name: PANDA}
+_ROBOTS: dict[str, RobotDescription] = {PANDA.name: PANDA, SO101.name: SO101}
+_BUILT_IN = frozenset(_ROBOTS)
+
+
+def register_description(description: RobotDescription) -> None:
+    """Make ``description`` known by its name, e.g. one read from a JSON file or a checkpoint.
+
+    Registering the same description again is a no-op; another description under a name
+    already taken is refused (a built-in arm, or a second arm of the same name), because
+    every lookup by name would silently change meaning.
+    """
+    known = _ROBOTS.get(description.name)
+    if known is not None and known != description:
+        origin = "a built-in robot" if description.name in _BUILT_IN else "another description"
+        raise ValueError(
+            f"Robot name {description.name!r} is already taken by {origin}; give the new description another name"
+        )
+    _ROBOTS[description.name] = description
 
 
 def known_robots() -> list[str]:

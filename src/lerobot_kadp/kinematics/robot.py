@@ -34,11 +34,12 @@ class RobotKinematics:
     def __init__(
         self,
         description: RobotDescription,
-        nodes: str,
+        nodes: str | None = None,
         node_weights: Sequence[float] | None = None,
         ik_options: IKOptions | None = None,
     ) -> None:
         self.description = description
+        nodes = nodes or description.node_set_default
         self.node_set = nodes
         self.kinematic_model: KinematicModel = build_kinematic_model(
             description, get_node_set(description.name, nodes)
@@ -126,11 +127,12 @@ class RobotKinematics:
 
 def load_robot(
     robot: str = "panda",
-    nodes: str = "node8",
+    nodes: str | None = None,
     node_weights: Sequence[float] | None = None,
     ik_options: IKOptions | None = None,
 ) -> RobotKinematics:
-    """Kinematics of a registered arm with one of its node sets.
+    """Kinematics of a registered arm with one of its node sets (None: the arm's default,
+    ``node8`` for the Panda, ``node6`` for the SO-101).
 
     Raises ValueError naming the known robots or node sets when a name is unknown.
     """
