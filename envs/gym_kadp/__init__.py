@@ -20,8 +20,17 @@ TASKS: dict[str, tuple[str, int]] = {
     "KitchenMicrowave-v0": ("gym_kadp.tasks.kitchen:KitchenMicrowaveEnv", 200),
     "KitchenHingeCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenHingeCabinetEnv", 200),
     "KitchenSlideCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenSlideCabinetEnv", 200),
+    "SO101PickCube-v0": ("gym_kadp.tasks.so101_pick_cube:SO101PickCubeEnv", 80),
 }
 """Task name -> (entry point, step limit at 10 Hz)."""
+
+TASK_ROBOTS: dict[str, str] = {"SO101PickCube-v0": "so101"}
+"""The robot description of each task that is not a Panda task."""
+
+
+def task_robot(task: str) -> str:
+    """The registered robot description ``task`` runs (``panda`` unless :data:`TASK_ROBOTS` says otherwise)."""
+    return TASK_ROBOTS.get(task, "panda")
 
 
 def _register_all() -> None:

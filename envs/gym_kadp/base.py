@@ -67,6 +67,15 @@ class PandaTaskEnv(DescribedTask, gym.Env):
     task_description: str = ""
     max_episode_steps: int = 100
 
+    # The robot-specific parts, as data a task for another arm overrides (gym_kadp.so101_base).
+    robot: str = "panda"
+    """Registered robot description the scene is built with."""
+    hand_bodies: tuple[str, ...] = HAND_BODIES
+    """The gripper's bodies: contacts of the rest of the robot count as arm contacts."""
+    gripper_open_target: float = GRIPPER_OPEN
+    gripper_closed_target: float = GRIPPER_CLOSED
+    """Finger actuator targets of the open and the closed gripper."""
+
     def __init__(
         self,
         obs_type: str = "pointcloud",
@@ -87,7 +96,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
         self.obs_type = obs_type
         self.render_mode = render_mode
-        spec, self.robot_description = build_scene(tuple(cameras))
+        spec, self.robot_description = build_scene(tuple(cameras), robot=self.robot)
         self._build_task(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -117,7 +126,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         description = self.robot_description
         self.controller = JointTargetController(
             self.joint_lower, self.joint_upper, np.asarray(description.velocity_limits),
-            CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED,
+            CONTROL_PERIOD, self.gripper_open_target, self.gripper_closed_target,
         )
         self.action_space = action_space(self.joint_lower, self.joint_upper)
         self.observation_space = observation_space(
@@ -159,7 +168,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         actuated = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
         self.arm_actuators = np.array([actuated[j] for j in joint_ids])
         self.finger_actuators = np.array([actuated[j] for j in finger_ids])
-        self.contacts = ContactMonitor(model, description.base_body, HAND_BODIES, self.manipulated_bodies)
+        self.contacts = ContactMonitor(model, description.base_body, self.hand_bodies, self.manipulated_bodies)
         self.home = np.asarray(description.home, dtype=np.float64)
 
     # ------------------------------------------------------------------ gym API
@@ -168,12 +177,12 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         self.episode_seed = seed
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.arm_qpos] = self.home
-        self.data.qpos[self.finger_qpos] = GRIPPER_OPEN
+        self.data.qpos[self.finger_qpos] = self.gripper_open_target
         self._randomize(self.np_random)
         mujoco.mj_forward(self.model, self.data)
         self.controller.reset(self.home)
         self.data.ctrl[self.arm_actuators] = self.home
-        self.data.ctrl[self.finger_actuators] = GRIPPER_OPEN
+        self.data.ctrl[self.finger_actuators] = self.gripper_open_target
         self._steps = 0
         self.contacts.reset()
         self.episode_log.start(seed)

@@ -32,11 +32,13 @@ class DescribedTask:
         return self.task_description
 
 
-def action_space(lower: np.ndarray, upper: np.ndarray) -> spaces.Box:
-    """Absolute joint targets inside the limits, then a gripper command in [0, 1]."""
+def action_space(
+    lower: np.ndarray, upper: np.ndarray, gripper_low: float = 0.0, gripper_high: float = 1.0
+) -> spaces.Box:
+    """Absolute joint targets inside the limits, then a gripper command in [gripper_low, gripper_high]."""
     return spaces.Box(
-        low=np.append(lower, 0.0).astype(np.float32),
-        high=np.append(upper, 1.0).astype(np.float32),
+        low=np.append(lower, gripper_low).astype(np.float32),
+        high=np.append(upper, gripper_high).astype(np.float32),
         dtype=np.float32,
     )
 

@@ -1,4 +1,4 @@
-"""LeRobot env type ``kadp``: the gym_kadp Panda suite in lerobot-train and lerobot-eval.
+"""LeRobot env type ``kadp``: the gym_kadp suite (Panda and SO-101 tasks) in lerobot-train and lerobot-eval.
 
 ``--env.type=kadp --env.task=PutCubeInCabinet-v0`` makes LeRobot build
 ``gym_kadp/PutCubeInCabinet-v0`` with the keyword arguments below; ``features`` and
@@ -22,12 +22,22 @@ from lerobot_kadp.errors import SettingError
 ENV_TYPE = "kadp"
 POINTCLOUD_KEY = "observation.pointcloud"
 NUM_JOINTS = 7
+"""The Panda's arm joints (the default task's robot); :func:`task_num_joints` gives any task's."""
 
 
 def known_tasks() -> list[str]:
     from gym_kadp import TASKS
 
     return sorted(TASKS)
+
+
+def task_num_joints(task: str) -> int:
+    """Arm joints of the robot ``task`` runs (7 for the Panda tasks, 5 for the SO-101's)."""
+    from gym_kadp import task_robot
+
+    from lerobot_kadp.kinematics.registry import get_description
+
+    return len(get_description(task_robot(task)).joint_names)
 
 
 def make_task_env(gym_id: str, kwargs: dict[str, Any]) -> gym.Env:
@@ -94,9 +104,10 @@ class KADPEnvConfig(EnvConfig):
             raise SettingError(f"object_point_share must be in [0, 1] (or unset), got {self.object_point_share}")
         if self.placement is not None and self.task != "PickCube-v0":
             raise SettingError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
+        num_joints = task_num_joints(self.task)
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(NUM_JOINTS + 1,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(NUM_JOINTS + 1,)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(num_joints + 1,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(num_joints + 1,)),
             "pointcloud": PolicyFeature(type=FeatureType.ENV, shape=(self.num_points, 3)),
         }
         self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, "pointcloud": POINTCLOUD_KEY}

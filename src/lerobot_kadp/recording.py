@@ -25,6 +25,8 @@ if TYPE_CHECKING:
 
 STATE_NAMES = [f"joint{i}" for i in range(1, 8)] + ["gripper_opening"]
 ACTION_NAMES = [f"joint{i}_target" for i in range(1, 8)] + ["gripper_close"]
+"""The Panda tasks' feature names (KADP's own units); an arm with a joint convention (the
+SO-101) records under its convention's names, as its real datasets do."""
 PROGRESS_FILE = "kadp_collect.json"
 FPS = 10
 
@@ -44,11 +46,21 @@ class RecordingSettings:
     (another version of the task's default) must not be topped up with this one."""
 
 
-def dataset_features(num_points: int, video: bool, camera: str, image_size: tuple[int, int]) -> dict:
+def dataset_features(
+    num_points: int,
+    video: bool,
+    camera: str,
+    image_size: tuple[int, int],
+    state_names: list[str] | None = None,
+    action_names: list[str] | None = None,
+) -> dict:
+    """The recorded features; the names default to the Panda's."""
+    state_names = list(state_names or STATE_NAMES)
+    action_names = list(action_names or ACTION_NAMES)
     features = {
-        "observation.state": {"dtype": "float32", "shape": (8,), "names": STATE_NAMES},
+        "observation.state": {"dtype": "float32", "shape": (len(state_names),), "names": state_names},
         POINTCLOUD_KEY: {"dtype": "float32", "shape": (num_points, 3), "names": ["point", "xyz"]},
-        "action": {"dtype": "float32", "shape": (8,), "names": ACTION_NAMES},
+        "action": {"dtype": "float32", "shape": (len(action_names),), "names": action_names},
     }
     if video:
         width, height = image_size
@@ -74,8 +86,25 @@ class RecordingError(RuntimeError):
     """A recording that cannot start as asked (nothing was written)."""
 
 
-def open_dataset(repo_id: str, root: Path, settings: RecordingSettings, image_size: tuple[int, int], resume: bool):
-    """Create the dataset, or reopen it to continue; never overwrite an existing one."""
+def feature_names_of(description) -> tuple[list[str], list[str], str]:
+    """(state names, action names, LeRobot robot type) a recording of ``description``'s arm uses."""
+    convention = description.convention
+    if convention is None:
+        return STATE_NAMES, ACTION_NAMES, description.name
+    return list(convention.state_names), list(convention.action_names), convention.robot_type or description.name
+
+
+def open_dataset(
+    repo_id: str,
+    root: Path,
+    settings: RecordingSettings,
+    image_size: tuple[int, int],
+    resume: bool,
+    description=None,
+):
+    """Create the dataset, or reopen it to continue; never overwrite an existing one.
+
+    ``description`` (the env's robot) names the features; None keeps the Panda's."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     progress = _read_progress(root)
@@ -96,9 +125,12 @@ def open_dataset(repo_id: str, root: Path, settings: RecordingSettings, image_si
             )
         dataset = LeRobotDataset.resume(repo_id, root=root)
         return dataset, progress["next_seed"], progress["attempts"], progress["kept"]
-    features = dataset_features(settings.num_points, settings.video, settings.camera, image_size)
+    state_names, action_names, robot_type = (STATE_NAMES, ACTION_NAMES, "panda") if description is None else (
+        feature_names_of(description)
+    )
+    features = dataset_features(settings.num_points, settings.video, settings.camera, image_size, state_names, action_names)
     dataset = LeRobotDataset.create(
-        repo_id, fps=FPS, features=features, root=root, robot_type="panda", use_videos=settings.video
+        repo_id, fps=FPS, features=features, root=root, robot_type=robot_type, use_videos=settings.video
     )
     _write_progress(root, settings, settings.seed_start, 0, 0)
     return dataset, settings.seed_start, 0, 0
@@ -145,7 +177,9 @@ def record(
     settings = RecordingSettings(task, num_points, video, camera, placement, seed_start, share)
     image_size = env.unwrapped.image_size
     try:
-        dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume)
+        dataset, seed, attempts, kept = open_dataset(
+            repo_id, root, settings, image_size, resume, getattr(env.unwrapped, "robot_description", None)
+        )
     except RecordingError:
         env.close()
         raise

@@ -46,13 +46,20 @@ def minimum_jerk(q_from: np.ndarray, q_to: np.ndarray, steps: int) -> np.ndarray
 class ArmPlanner:
     """Pose IK (mink FrameTask + PostureTask under joint limits) and joint paths."""
 
-    def __init__(self, robot: str = "panda", control_period: float = 0.1, speed_fraction: float = 0.35) -> None:
-        self.robot = load_robot(robot, "node8")
+    def __init__(
+        self,
+        robot: str = "panda",
+        control_period: float = 0.1,
+        speed_fraction: float = 0.35,
+        end_effector_site: str = END_EFFECTOR_SITE,
+    ) -> None:
+        self.robot = load_robot(robot)
         model = self.robot.kinematic_model.model
         self.model = model
+        self.end_effector_site = end_effector_site
         self.configuration = mink.Configuration(model)
         self.ee_task = mink.FrameTask(
-            END_EFFECTOR_SITE, "site", position_cost=1.0, orientation_cost=DEFAULT_ORIENTATION_COST, lm_damping=1e-3
+            end_effector_site, "site", position_cost=1.0, orientation_cost=DEFAULT_ORIENTATION_COST, lm_damping=1e-3
         )
         self.posture_task = mink.PostureTask(model, cost=1e-3)
         self.limits = [mink.ConfigurationLimit(model)]
@@ -94,7 +101,7 @@ class ArmPlanner:
 
     def gripper_position(self, q: np.ndarray) -> np.ndarray:
         self.configuration.update(q)
-        return self.configuration.get_transform_frame_to_world(END_EFFECTOR_SITE, "site").translation()
+        return self.configuration.get_transform_frame_to_world(self.end_effector_site, "site").translation()
 
     def steps_for(self, q_from: np.ndarray, q_to: np.ndarray, minimum_seconds: float = 0.5) -> int:
         """Control steps for a min-jerk move that keeps every joint under its speed budget."""

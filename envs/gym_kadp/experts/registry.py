@@ -15,6 +15,7 @@ EXPERTS: dict[str, str] = {
     "KitchenMicrowave-v0": "gym_kadp.experts.kitchen:KitchenMicrowaveExpert",
     "KitchenHingeCabinet-v0": "gym_kadp.experts.kitchen:KitchenHingeCabinetExpert",
     "KitchenSlideCabinet-v0": "gym_kadp.experts.kitchen:KitchenSlideCabinetExpert",
+    "SO101PickCube-v0": "gym_kadp.experts.so101_pick_cube:SO101PickCubeExpert",
 }
 
 

@@ -55,8 +55,8 @@ SO101 = RobotDescription(
     mesh_dirs=("assets",),
     base_body="base",
     joint_names=SO101_JOINTS,
-    # Gripper pointing down, 12 cm above the table in front of the robot.
-    home=(0.0, -0.35, 0.2, 1.4, 0.0),
+    # Gripper pointing down, 7 cm above the middle of the tasks' workspace (21 cm in front).
+    home=(0.0, -0.13, 0.19, 1.51, 0.0),
     # The STS3215 servo turns about 4.7 rad/s unloaded; commands stay well below that.
     velocity_limits=(3.0, 3.0, 3.0, 3.0, 3.0),
     frozen_joints={SO101_GRIPPER_JOINT: SO101_JAW_OPEN},
