@@ -9,6 +9,7 @@ registries; :mod:`lerobot_kadp` itself stays free of LeRobot, so its kinematics 
 
 from lerobot_kadp import processor_kadp  # noqa: F401  (registers the processor steps)
 from lerobot_kadp import depth_pointcloud  # noqa: F401  (registers kadp_depth_to_pointcloud)
+from lerobot_kadp import sim_robot  # noqa: F401  (registers the kadp_sim robot type)
 from lerobot_kadp.configuration_kadp import KADPConfig
 from lerobot_kadp.env_config import KADPEnvConfig
 

@@ -1,0 +1,481 @@
+"""``kadp_sim``: gym_kadp's simulated Panda behind LeRobot's ``Robot`` interface.
+
+LeRobot's deployment tools (``lerobot-rollout``, ``lerobot-record``) drive robots, not
+gym environments. This robot runs a gym_kadp task inside: ``get_observation()`` reads the
+joints and renders depth cameras "like a RealSense" (uint16 millimetres, the camera's
+own intrinsics), ``send_action()`` steps the simulation once (0.1 s) through the task's
+safe joint-target controller. Episodes follow one another by themselves, with seeds
+counted up from ``seed``.
+
+The policy's point cloud is NOT made here. LeRobot's rollout hands a policy only the
+robot's ``.pos`` values (as ``observation.state``) and its camera images, so the cloud is
+built from the depth images inside the policy's preprocessor by
+:class:`~lerobot_kadp.depth_pointcloud.DepthToPointCloudProcessorStep`, exactly as on a
+real arm. ``python -m lerobot_kadp.sim_robot`` (:func:`add_depth_step`) writes a copy of a
+checkpoint whose saved preprocessor starts with that step, set up for these cameras.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import signal
+import threading
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from lerobot.robots.robot import Robot
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
+
+from lerobot_kadp.config_sim_robot import (
+    GRIPPER_ACTION_KEY,
+    GRIPPER_STATE_KEY,
+    JOINT_KEYS,
+    KADPSimCameraConfig,
+    KADPSimRobotConfig,
+    camera_keys,
+)
+
+if TYPE_CHECKING:
+    from lerobot_kadp.depth_pointcloud import DepthCameraSpec, DepthToPointCloudProcessorStep
+
+logger = logging.getLogger(__name__)
+
+IMAGE_PREFIX = "observation.images."
+GRIPPER_CLOSE_THRESHOLD = 0.5  # gym_kadp.control's: closed at or above
+DEFAULT_CROP_LOW = (-0.3, -0.9, 0.002)
+DEFAULT_CROP_HIGH = (1.2, 0.9, 1.5)
+"""Base-frame box (metres) the depth cloud is cropped to: the table top and the space
+above it. The table top is z = 0, so 2 mm above it drops the table (and the floor) and
+keeps every task object, as gym_kadp's ray caster, which never hits the table."""
+
+
+def _opencv_pose(data: Any, camera_id: int) -> np.ndarray:
+    """A MuJoCo camera's pose, its axes turned to OpenCV's (+z forward, +y down), as a
+    RealSense calibration would give it."""
+    pose = np.eye(4)
+    pose[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = data.cam_xpos[camera_id]
+    return pose
+
+
+def scene_camera_spec(model: Any, data: Any, name: str, camera: KADPSimCameraConfig) -> DepthCameraSpec:
+    """What the depth step needs to know of one simulated camera (a calibration, exact).
+
+    MuJoCo renders square pixels from the camera's vertical field of view, with the
+    principal point at the image centre.
+    """
+    from lerobot_kadp.depth_pointcloud import DepthCameraSpec
+
+    camera_id = model.camera(camera.scene_camera).id
+    focal = (camera.height / 2) / math.tan(math.radians(float(model.cam_fovy[camera_id])) / 2)
+    return DepthCameraSpec(
+        key=IMAGE_PREFIX + f"{name}_depth", width=camera.width, height=camera.height, fx=focal, fy=focal,
+        cx=(camera.width - 1) / 2, cy=(camera.height - 1) / 2, base_from_camera=_opencv_pose(data, camera_id).tolist(),
+        frame="opencv", depth_scale=0.001, mask_key=IMAGE_PREFIX + f"{name}_mask" if camera.mask else None,
+    )
+
+
+def make_task_env(config: KADPSimRobotConfig) -> Any:
+    """The task's gymnasium env (step limit applied), its own point-cloud sensor made cheap.
+
+    The robot never shows the env's ray-cast cloud (the policy's cloud comes from depth),
+    so one ray per step is cast instead of five cameras' worth.
+    """
+    import gymnasium as gym
+
+    import gym_kadp  # noqa: F401  (registers the tasks)
+
+    kwargs: dict[str, Any] = {
+        "disable_env_checker": True, "render_mode": None, "num_points": 1, "object_point_share": 0.0,
+        "pointcloud_cameras": (next(iter(config.cameras.values())).scene_camera,), "pointcloud_resolution": (1, 1),
+    }
+    if config.placement is not None:
+        kwargs["placement"] = config.placement
+    if config.episode_steps is not None:
+        kwargs["max_episode_steps"] = int(config.episode_steps)
+    return gym.make(f"gym_kadp/{config.task}", **kwargs)
+
+
+class KADPSimRobot(Robot):
+    """A gym_kadp task as a LeRobot robot: joints and depth images out, joint targets in.
+
+    Observation: ``joint1.pos`` ... ``joint7.pos`` (radians), ``gripper.pos`` (finger
+    distance, metres) and, per camera, ``<name>_depth`` (H, W, 1) uint16 mm, plus
+    ``<name>`` (RGB) and ``<name>_mask`` when the camera asks for them. Action:
+    ``joint1.pos`` ... ``joint7.pos`` (absolute targets, radians) and
+    ``gripper_close.pos`` (>= 0.5 closes); the task's controller rate-limits the targets
+    to the arm's speed and clamps them to its limits, and :meth:`send_action` returns
+    what was applied.
+    """
+
+    config_class = KADPSimRobotConfig
+    name = "kadp_sim"
+
+    def __init__(self, config: KADPSimRobotConfig) -> None:
+        super().__init__(config)
+        self.config = config
+        self.cameras = config.cameras  # LeRobot counts a robot's cameras to size its image writers
+        self._env: Any = None
+        self._renderers: dict[str, Any] = {}
+        self._depth_option: Any = None  # MuJoCo's MjvOption: which geom groups depth sees
+        self._rgb_option: Any = None
+        self._task_geom = np.zeros(0, dtype=bool)
+        self._far = math.inf
+        self._episode_log: Any = None
+        self._episode = 0
+        self._steps = 0
+        self._gripper_command = 0.0
+        self._last_sent: dict[str, float] | None = None
+        self.results: list[dict[str, Any]] = []
+        """Finished episodes: seed, steps, success."""
+
+    # ------------------------------------------------------------------ features
+    @cached_property
+    def observation_features(self) -> dict[str, type | tuple]:
+        features: dict[str, type | tuple] = {key: float for key in (*JOINT_KEYS, GRIPPER_STATE_KEY)}
+        for name, camera in self.config.cameras.items():
+            depth, *others = camera_keys(name, camera)
+            features[depth] = (camera.height, camera.width, 1)
+            for key in others:
+                features[key] = (camera.height, camera.width, 3 if key == name else 1)
+        return features
+
+    @cached_property
+    def action_features(self) -> dict[str, type]:
+        return {key: float for key in (*JOINT_KEYS, GRIPPER_ACTION_KEY)}
+
+    # ------------------------------------------------------------------ connection
+    @property
+    def is_connected(self) -> bool:
+        return self._env is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True  # a simulated arm knows its joints exactly
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate in simulation."""
+
+    def configure(self) -> None:
+        """Nothing to configure in simulation."""
+
+    @property
+    def env(self) -> Any:
+        """The gymnasium env being simulated (None when disconnected), e.g. to read the
+        task's own state; driving it directly bypasses the episode bookkeeping."""
+        return self._env
+
+    @property
+    def finished(self) -> bool:
+        """All ``num_episodes`` episodes are done; the arm no longer moves."""
+        return bool(self.config.num_episodes) and self._episode >= self.config.num_episodes
+
+    @check_if_already_connected
+    def connect(self, calibrate: bool = True) -> None:
+        import mujoco
+        from gym_kadp.base import PandaTaskEnv
+        from gym_kadp.interface import EpisodeLog
+        from gym_kadp.scene import ROBOT_VISUAL_GROUP, TASK_GROUP
+
+        env = make_task_env(self.config)
+        scene = env.unwrapped
+        if not isinstance(scene, PandaTaskEnv):
+            env.close()
+            raise ValueError(f"kadp_sim needs a task on gym_kadp's scene; {self.config.task!r} is a {type(scene).__name__}")
+        model = scene.model
+        # The renderers draw into the model's offscreen buffer: make room for the largest camera.
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, *(c.width for c in self.config.cameras.values()))
+        model.vis.global_.offheight = max(model.vis.global_.offheight, *(c.height for c in self.config.cameras.values()))
+        self._renderers = {
+            name: mujoco.Renderer(model, height=camera.height, width=camera.width)
+            for name, camera in self.config.cameras.items()
+        }
+        # Cameras see geoms only: sites (the robot's end-effector marker) are no surfaces.
+        self._rgb_option = mujoco.MjvOption()
+        self._rgb_option.sitegroup[:] = 0
+        self._depth_option = mujoco.MjvOption()
+        self._depth_option.sitegroup[:] = 0
+        if not self.config.depth_sees_robot:
+            self._depth_option.geomgroup[ROBOT_VISUAL_GROUP] = 0
+        self._task_geom = np.asarray(model.geom_group == TASK_GROUP)
+        self._far = float(model.vis.map.zfar * model.stat.extent)
+        self._env = env
+        self._episode_log = EpisodeLog(None if self.config.episode_log is None else str(self.config.episode_log))
+        self._episode, self.results = 0, []
+        self._start_episode()
+        logger.info(f"{self.name} connected: {self.config.task}, first seed {self.config.seed}.")
+
+    @check_if_not_connected
+    def disconnect(self) -> None:
+        # An episode cut short by the end of the program is not logged: it has no outcome.
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers = {}
+        self._env.close()
+        self._env = None
+        successes = sum(result["success"] for result in self.results)
+        logger.info(f"{self.name} disconnected after {len(self.results)} finished episode(s), {successes} successful.")
+
+    # ------------------------------------------------------------------ episodes
+    def _start_episode(self) -> None:
+        seed = self.config.seed + self._episode
+        self._env.reset(seed=seed)
+        self._episode_log.start(seed)
+        self._steps, self._gripper_command = 0, 0.0
+
+    def _end_episode(self, info: dict[str, Any]) -> None:
+        seed = self.config.seed + self._episode
+        result = {"seed": seed, "steps": self._steps, "success": bool(info.get("is_success", False))}
+        self.results.append(result)
+        self._episode_log.flush()
+        logger.info(f"{self.name} episode {self._episode} (seed {seed}) ended after {self._steps} steps: "
+                    f"{'success' if result['success'] else 'failure'}")
+        self._episode += 1
+        if not self.finished:
+            self._start_episode()
+            return
+        logger.info(f"{self.name}: all {self.config.num_episodes} episodes done; asking the program to stop")
+        # As Ctrl+C: lerobot-rollout's signal handler ends its loop and tears down as usual.
+        if threading.current_thread() is threading.main_thread():
+            signal.raise_signal(signal.SIGINT)
+        else:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    # ------------------------------------------------------------------ observation
+    def _render(self) -> dict[str, np.ndarray]:
+        import mujoco
+
+        data = self._env.unwrapped.data
+        images: dict[str, np.ndarray] = {}
+        for name, camera in self.config.cameras.items():
+            renderer = self._renderers[name]
+            renderer.enable_depth_rendering()
+            renderer.update_scene(data, camera=camera.scene_camera, scene_option=self._depth_option)
+            metres = renderer.render()
+            renderer.disable_depth_rendering()
+            # Nothing within range (or only the far plane): 0, a depth camera's "no measurement".
+            valid = np.isfinite(metres) & (metres > 0) & (metres <= self.config.max_range) & (metres < 0.999 * self._far)
+            images[f"{name}_depth"] = np.where(valid, np.rint(metres * 1000.0), 0).astype(np.uint16)[..., None]
+            if camera.rgb:  # what a person would see: the robot too
+                renderer.update_scene(data, camera=camera.scene_camera, scene_option=self._rgb_option)
+                images[name] = renderer.render().copy()
+            if camera.mask:
+                renderer.enable_segmentation_rendering()
+                renderer.update_scene(data, camera=camera.scene_camera, scene_option=self._depth_option)
+                segmentation = renderer.render()
+                renderer.disable_segmentation_rendering()
+                ids, kinds = segmentation[..., 0], segmentation[..., 1]
+                task = (kinds == int(mujoco.mjtObj.mjOBJ_GEOM)) & self._task_geom[np.clip(ids, 0, None)]
+                images[f"{name}_mask"] = (task.astype(np.uint8) * 255)[..., None]
+        return images
+
+    @check_if_not_connected
+    def get_observation(self) -> dict[str, Any]:
+        scene = self._env.unwrapped
+        observation: dict[str, Any] = {key: float(q) for key, q in zip(JOINT_KEYS, scene.joint_positions)}
+        observation[GRIPPER_STATE_KEY] = scene.gripper_opening
+        observation.update(self._render())
+        return observation
+
+    # ------------------------------------------------------------------ action
+    def _command(self, action: dict[str, Any]) -> tuple[np.ndarray, float]:
+        """(joint targets, gripper command) of an action dict, or ValueError saying what is wrong.
+
+        ``gripper_close.pos`` may be left out (the last command holds), and ``gripper.pos``
+        (the observed opening) is ignored: LeRobot's return to the initial position sends
+        the observed ``.pos`` values back as an action.
+        """
+        expected = list(self.action_features)
+        unknown = sorted(set(action) - set(expected) - {GRIPPER_STATE_KEY})
+        missing = [key for key in JOINT_KEYS if key not in action]
+        if unknown or missing:
+            raise ValueError(
+                f"kadp_sim actions are {expected} (gripper_close.pos optional); "
+                f"got unknown keys {unknown} and missing keys {missing}"
+            )
+        joints = np.array([float(action[key]) for key in JOINT_KEYS])
+        gripper = float(action.get(GRIPPER_ACTION_KEY, self._gripper_command))
+        bad = [key for key, value in zip((*JOINT_KEYS, GRIPPER_ACTION_KEY), (*joints, gripper)) if not math.isfinite(value)]
+        if bad:
+            raise ValueError(f"kadp_sim actions must be finite; {bad} are not: {dict(action)}")
+        return joints, gripper
+
+    @check_if_not_connected
+    def send_action(self, action: dict[str, Any]) -> dict[str, float]:
+        """One simulation step (0.1 s) toward the targets; returns the command applied.
+
+        After the last of ``num_episodes`` episodes the arm holds still and the last
+        command is returned.
+        """
+        joints, gripper = self._command(action)
+        if self.finished:
+            return dict(self._last_sent or {})
+        self._gripper_command = gripper
+        _, _, terminated, truncated, info = self._env.step(np.append(joints, gripper))
+        scene = self._env.unwrapped
+        applied = scene.data.ctrl[scene.arm_actuators]
+        sent = {key: float(q) for key, q in zip(JOINT_KEYS, applied)}
+        sent[GRIPPER_ACTION_KEY] = 1.0 if gripper >= GRIPPER_CLOSE_THRESHOLD else 0.0
+        self._last_sent = sent
+        self._steps += 1
+        self._episode_log.step(info)
+        if terminated or truncated:
+            self._end_episode(info)
+        return sent
+
+    # ------------------------------------------------------------------ the policy's cloud
+    @check_if_not_connected
+    def depth_cameras(self) -> list[DepthCameraSpec]:
+        """The cameras as the depth step sees them: keys, intrinsics, poses, masks."""
+        scene = self._env.unwrapped
+        return [scene_camera_spec(scene.model, scene.data, name, c) for name, c in self.config.cameras.items()]
+
+
+def depth_step(
+    config: KADPSimRobotConfig,
+    num_points: int,
+    crop_low: tuple[float, float, float] | list[float] = DEFAULT_CROP_LOW,
+    crop_high: tuple[float, float, float] | list[float] = DEFAULT_CROP_HIGH,
+    max_depth: float | None = None,
+) -> DepthToPointCloudProcessorStep:
+    """The ``kadp_depth_to_pointcloud`` step for a kadp_sim robot's cameras.
+
+    The cameras are fixed in the scene, so their poses are read from the task's model
+    without rendering anything; ``max_depth`` defaults to the cameras' range.
+    """
+    from lerobot_kadp.depth_pointcloud import DepthToPointCloudProcessorStep
+
+    env = make_task_env(config)
+    try:
+        env.reset(seed=config.seed)
+        scene = env.unwrapped
+        cameras = [scene_camera_spec(scene.model, scene.data, name, c) for name, c in config.cameras.items()]
+    finally:
+        env.close()
+    return DepthToPointCloudProcessorStep(
+        cameras=cameras, num_points=num_points, crop_low=list(crop_low), crop_high=list(crop_high),
+        max_depth=config.max_range if max_depth is None else max_depth,
+    )
+
+
+def checkpoint_cloud_size(checkpoint: Path) -> int:
+    """Points of ``observation.pointcloud`` a saved policy reads, or ValueError saying why not."""
+    import json
+
+    from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY
+
+    config_file = checkpoint / "config.json"
+    if not (config_file.is_file() and (checkpoint / "policy_preprocessor.json").is_file()):
+        raise ValueError(
+            f"{checkpoint} is not a saved policy: expected config.json and policy_preprocessor.json in it "
+            "(a training run's checkpoints/<step>/pretrained_model folder)"
+        )
+    feature = json.loads(config_file.read_text()).get("input_features", {}).get(POINTCLOUD_KEY)
+    if not feature:
+        raise ValueError(f"the policy in {checkpoint} does not read {POINTCLOUD_KEY}: no depth step is needed")
+    return int(feature["shape"][0])
+
+
+def _link_or_copy(source: str, target: str) -> None:
+    """Hard links for the (possibly large) weights where the filesystem allows; the files
+    are never written to afterwards (the preprocessor is saved as new files)."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
+
+
+def add_depth_step(
+    checkpoint: Path | str,
+    output: Path | str,
+    robot: KADPSimRobotConfig,
+    crop_low: tuple[float, float, float] | list[float] = DEFAULT_CROP_LOW,
+    crop_high: tuple[float, float, float] | list[float] = DEFAULT_CROP_HIGH,
+    max_depth: float | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write ``output``: ``checkpoint`` whose preprocessor first builds the cloud from depth.
+
+    The policy's weights and settings are copied unchanged; ``policy_preprocessor.json``
+    gets ``kadp_depth_to_pointcloud`` for ``robot``'s cameras as its first step (replacing
+    one already there), with the policy's own cloud size. The original is not modified,
+    so it still evaluates with lerobot-eval, whose env gives clouds, not depth images.
+    """
+    from lerobot.processor import PolicyProcessorPipeline
+
+    import lerobot_policy_kadp  # noqa: F401  (registers the steps the saved pipeline names)
+    from lerobot_kadp.depth_pointcloud import DepthToPointCloudProcessorStep
+
+    checkpoint, output = Path(checkpoint), Path(output)
+    num_points = checkpoint_cloud_size(checkpoint)
+    if output.resolve() == checkpoint.resolve():
+        raise ValueError(f"the output must be a new folder, not the checkpoint itself ({checkpoint})")
+    if output.exists() and any(output.iterdir()):
+        if not overwrite:
+            raise ValueError(f"{output} already exists and is not empty; pass overwrite to replace it")
+        shutil.rmtree(output)
+    step = depth_step(robot, num_points, crop_low, crop_high, max_depth)
+    preprocessor = PolicyProcessorPipeline.from_pretrained(checkpoint, config_filename="policy_preprocessor.json")
+    steps = [s for s in preprocessor.steps if not isinstance(s, DepthToPointCloudProcessorStep)]
+    preprocessor.steps = [step, *steps]
+    output.mkdir(parents=True, exist_ok=True)
+    for entry in checkpoint.iterdir():
+        if entry.name.startswith("policy_preprocessor"):
+            continue  # written anew below: its step numbering changes
+        if entry.is_dir():
+            shutil.copytree(entry, output / entry.name, copy_function=_link_or_copy)
+        else:
+            _link_or_copy(str(entry), str(output / entry.name))
+    preprocessor.save_pretrained(output)
+    return output
+
+
+@dataclass
+class AddDepthStepConfig:
+    """``python -m lerobot_kadp.sim_robot``: a checkpoint ready for ``--robot.type=kadp_sim``.
+
+    Attributes:
+        policy_path: the saved policy (a ``pretrained_model`` folder).
+        output_dir: where the copy with the depth step goes (a new folder).
+        robot: the kadp_sim settings the rollout will use (cameras above all), given as
+            ``--robot.task=...``, ``--robot.cameras=...`` exactly as to lerobot-rollout.
+        crop_low / crop_high: the base-frame box the cloud is cropped to (metres).
+        max_depth: farthest depth kept (metres); None keeps the cameras' range.
+        overwrite: replace ``output_dir`` if it exists.
+    """
+
+    policy_path: str = ""
+    output_dir: str = ""
+    robot: KADPSimRobotConfig = field(default_factory=KADPSimRobotConfig)
+    crop_low: list[float] = field(default_factory=lambda: list(DEFAULT_CROP_LOW))
+    crop_high: list[float] = field(default_factory=lambda: list(DEFAULT_CROP_HIGH))
+    max_depth: float | None = None
+    overwrite: bool = False
+
+
+def main(args: list[str] | None = None) -> Path:
+    import draccus
+
+    config = draccus.parse(AddDepthStepConfig, args=args)
+    if not config.policy_path or not config.output_dir:
+        raise SystemExit("error: --policy_path=<pretrained_model folder> and --output_dir=<new folder> are required")
+    try:
+        output = add_depth_step(
+            config.policy_path, config.output_dir, config.robot, config.crop_low, config.crop_high,
+            config.max_depth, config.overwrite,
+        )
+    except ValueError as error:
+        raise SystemExit(f"error: {error}") from None
+    print(f"wrote {output}: run it with lerobot-rollout --robot.type=kadp_sim --policy.path={output}")
+    return output
+
+
+if __name__ == "__main__":
+    main()
