@@ -68,7 +68,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
     max_episode_steps: int = 100
 
     # The robot-specific parts, as data a task for another arm overrides (gym_kadp.so101_base).
-    robot: str = "panda"
+    robot_name: str = "panda"
     """Registered robot description the scene is built with."""
     hand_bodies: tuple[str, ...] = HAND_BODIES
     """The gripper's bodies: contacts of the rest of the robot count as arm contacts."""
@@ -96,7 +96,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
         self.obs_type = obs_type
         self.render_mode = render_mode
-        spec, self.robot_description = build_scene(tuple(cameras), robot=self.robot)
+        spec, self.robot_description = build_scene(tuple(cameras), robot=self.robot_name)
         self._build_task(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)

@@ -54,7 +54,7 @@ class SO101TaskEnv(PandaTaskEnv):
     """A gym_kadp task on the SO-101 (see the module docstring). Subclasses add objects in
     :meth:`_build_objects` and implement ``_randomize`` and ``_is_success`` as Panda tasks do."""
 
-    robot = SO101.name
+    robot_name = SO101.name
     hand_bodies = ("gripper", SO101_JAW_BODY)
     gripper_open_target = _JAW_RANGE[1]
     gripper_closed_target = _JAW_RANGE[0]
