@@ -298,6 +298,25 @@ def test_add_depth_step_writes_a_deployable_copy(checkpoint, tmp_path, calibrati
         main([f"--policy_path={tmp_path}", f"--output_dir={tmp_path / 'never'}"])
 
 
+def test_masked_depth_through_lerobots_inference_preparation(checkpoint, tmp_path, make_robot):
+    """What lerobot-rollout does to a frame (uint8 masks scaled to [0, 1], channels first, a
+    batch axis), then the saved preprocessor: the arm is in view, the cloud is the cube's."""
+    from lerobot.policies.utils import prepare_observation_for_inference
+    from lerobot.utils.feature_utils import build_dataset_frame, hw_to_dataset_features
+
+    cameras = {name: KADPSimCameraConfig(mask=True) for name in ("front", "left")}
+    robot = make_robot(task="PickCube-v0", seed=3, depth_sees_robot=True, cameras=cameras)
+    deploy = add_depth_step(checkpoint, tmp_path / "deploy", robot.config)
+    preprocessor = PolicyProcessorPipeline.from_pretrained(deploy, config_filename="policy_preprocessor.json")
+    features = hw_to_dataset_features(robot.observation_features, "observation")
+    frame = build_dataset_frame(features, robot.get_observation(), prefix="observation")
+    batch = preprocessor(prepare_observation_for_inference(frame, torch.device("cpu"), "", "kadp_sim"))
+    cloud = batch[POINTCLOUD_KEY]
+    assert cloud.shape == (1, NUM_POINTS, 3) and not any(key.startswith(IMAGE_PREFIX) for key in batch)
+    _, hits = ray_cast("PickCube-v0", 3, NUM_POINTS)
+    assert nearest(cloud[0].numpy().astype(np.float64), hits).max() < TOLERANCE
+
+
 ROLLOUT = r"""
 import json, sys
 from lerobot.robots import RobotConfig
