@@ -219,6 +219,8 @@ def test_bad_settings_and_misuse_say_what_was_expected(calibration_dir):
         KADPSimRobotConfig(task="Juggle-v0")
     with pytest.raises(ValueError, match=r"Panda tasks on gym_kadp's own scene; 'KitchenMicrowave-v0' is not one"):
         KADPSimRobotConfig(task="KitchenMicrowave-v0")
+    with pytest.raises(ValueError, match=r"'SO101PickCube-v0' is not one"):
+        KADPSimRobotConfig(task="SO101PickCube-v0")  # gym_kadp's scene, another arm
     with pytest.raises(ValueError, match=r"unknown scene camera 'wrist'; the scene has \['front'"):
         KADPSimRobotConfig(cameras={"wrist": KADPSimCameraConfig()})
     with pytest.raises(ValueError, match="placement is a PickCube-v0 option"):

@@ -73,16 +73,16 @@ def is_scene_task(task: str) -> bool:
 
     The kitchen tasks wrap FrankaKitchen, whose model has none of the scene's cameras;
     their module (and gymnasium-robotics) is not imported just to find that out. Tasks for
-    another arm say so in their class's ``robot``.
+    another arm (``gym_kadp.task_robot``) share the scene but not the Panda's joints.
     """
-    from gym_kadp import TASKS
+    from gym_kadp import TASKS, task_robot
     from gym_kadp.base import PandaTaskEnv
 
     module_name, class_name = TASKS[task][0].split(":")
-    if module_name == "gym_kadp.tasks.kitchen":
+    if module_name == "gym_kadp.tasks.kitchen" or task_robot(task) != "panda":
         return False
     task_class = getattr(importlib.import_module(module_name), class_name)
-    return issubclass(task_class, PandaTaskEnv) and getattr(task_class, "robot", "panda") == "panda"
+    return issubclass(task_class, PandaTaskEnv) and getattr(task_class, "robot_name", "panda") == "panda"
 
 
 def scene_tasks() -> list[str]:
