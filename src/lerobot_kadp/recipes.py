@@ -24,6 +24,8 @@ class TaskRecipe:
         eval_episodes: lerobot-eval episodes (seeds 1000 on, which no demonstration used).
         placement: PickCube's placement protocol (``demo5`` / ``demo13`` record the paper's
             5 or 13 positions and evaluation uses its 25-position grid ``eval25``).
+        object_point_share: the cloud's share on the manipulated objects, for recording,
+            training and evaluation alike (None: the task's default).
     """
 
     episodes: int = 20
@@ -33,6 +35,7 @@ class TaskRecipe:
     batch_size: int = 16
     eval_episodes: int = 50
     placement: str | None = None
+    object_point_share: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -110,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", default="PickCube-v0", help="a gym_kadp task or a recipe name (see --help's text)")
     parser.add_argument("--episodes", type=int, default=None, help="expert demonstrations (default: the task's recipe)")
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: the recipe's)")
+    parser.add_argument("--object-point-share", type=float, default=None,
+                        help="share of each cloud on the manipulated objects (default: the recipe's, else the task's)")
     parser.add_argument("--steps", type=int, default=None, help="training steps (default: the recipe's)")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
     parser.add_argument("--lr", type=float, default=None,
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.task not in RECIPES:
         parser.error(f"unknown task {args.task!r}; known: {sorted(RECIPES)}")
     recipe = RECIPES[args.task]
-    for name in ("episodes", "num_points", "steps", "batch_size", "eval_episodes"):
+    for name in ("episodes", "num_points", "steps", "batch_size", "eval_episodes", "object_point_share"):
         if getattr(args, name) is None:
             setattr(args, name, getattr(recipe, name))
     if args.lr is None:
@@ -153,12 +155,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from lerobot_kadp.recording import record
 
+    share_kwargs = {} if args.object_point_share is None else {"object_point_share": args.object_point_share}
+
     dataset_root = args.data or args.output / "data"
     repo_id = f"local/quickstart_{args.task.lower().replace('-', '_')}"
     print(f"[1/3] recording {args.episodes} expert demonstrations of {args.task}", flush=True)
     summary = record(
         task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id,
         num_points=args.num_points, resume=dataset_root.exists(), placement=recipe.placement,
+        env_kwargs=share_kwargs,
     )
     print("  " + json.dumps(summary), flush=True)
 
@@ -169,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     variant = " ".join(args.policy_arg) or "defaults"
     print(f"[2/3] training KADP (cpu preset, {variant}) for {args.steps} steps", flush=True)
     env_flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
+    if args.object_point_share is not None:
+        env_flags.append(f"--env.object_point_share={args.object_point_share}")
     # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
     eval_flags = [*env_flags, "--env.placement=eval25"] if recipe.placement else env_flags
     _run(
@@ -204,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "steps": args.steps,
         "batch_size": args.batch_size,
         "num_points": args.num_points,
+        "object_point_share": args.object_point_share,
         "train_seed": args.seed,
         "success_rate_percent": success,
         "eval_episodes": args.eval_episodes,
