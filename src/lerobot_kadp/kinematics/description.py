@@ -2,7 +2,9 @@
 
 Adding an arm means writing one :class:`RobotDescription` (where its MJCF lives, which
 joints are the arm's, which joints are frozen, and its node sets) and registering it in
-:mod:`lerobot_kadp.kinematics.registry`; no other code changes.
+:mod:`lerobot_kadp.kinematics.registry`; no other code changes. Without writing code, the
+same fields in a JSON file (:mod:`lerobot_kadp.kinematics.description_io`) describe an arm
+whose model travels inside the file and the checkpoints made with it.
 """
 
 from __future__ import annotations
