@@ -75,15 +75,18 @@ def cube_points(cloud: np.ndarray, cube: np.ndarray) -> int:
     return int((np.abs(cloud - cube).max(axis=1) < CUBE_HALF_SIZE + 1e-3).sum())
 
 
-def test_half_the_cloud_lies_on_the_cube_by_default_and_uniform_sampling_is_one_flag_away():
+def test_the_cloud_is_the_cube_by_default_and_uniform_sampling_is_one_flag_away():
     kwargs = {"num_points": 256, "pointcloud_resolution": (48, 48)}
-    balanced = gym.make("gym_kadp/PutCubeInCabinet-v0", **kwargs)
+    balanced = gym.make("gym_kadp/PutCubeInCabinet-v0", object_point_share=0.5, **kwargs)
+    segmented = gym.make("gym_kadp/PutCubeInCabinet-v0", **kwargs)
     uniform = gym.make("gym_kadp/PutCubeInCabinet-v0", object_point_share=0.0, **kwargs)
     try:
         observation, _ = balanced.reset(seed=1000)
         cloud = observation["pointcloud"]
         cube = balanced.unwrapped.cube_position
-        assert balanced.unwrapped.object_point_share == 0.5
+        assert segmented.unwrapped.object_point_share == 1.0
+        alone, _ = segmented.reset(seed=1000)
+        assert cube_points(alone["pointcloud"], cube) == 255  # one point is left to the rest of the scene
         assert cube_points(cloud, cube) >= 100  # 128 reserved; a few may be repeats of the same hit
         # The other half still covers the cabinet, out to its back wall.
         assert cloud[:, 0].max() > balanced.unwrapped.cabinet.back_x
@@ -91,6 +94,7 @@ def test_half_the_cloud_lies_on_the_cube_by_default_and_uniform_sampling_is_one_
         assert cube_points(spread["pointcloud"], cube) < 30
     finally:
         balanced.close()
+        segmented.close()
         uniform.close()
 
 

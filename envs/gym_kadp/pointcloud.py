@@ -31,8 +31,8 @@ class RayCastPointCloud:
         max_distance: hits farther than this from the camera are dropped (metres).
         object_geoms: ids of the geoms of the task's manipulated objects.
         object_point_share: share of ``num_points`` sampled from hits on ``object_geoms``
-            (in [0, 1]); the others are sampled from all the other hits. 0 samples the
-            whole view uniformly.
+            (in [0, 1]); the others are sampled from all the other hits, at least one of
+            them, so the rest of the scene never vanishes. 0 samples the whole view evenly.
     """
 
     def __init__(

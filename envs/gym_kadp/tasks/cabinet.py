@@ -113,9 +113,11 @@ class PutCubeInCabinetEnv(PandaTaskEnv):
     task_description = "Pick up the red cube and put it at the back of the low cabinet."
     max_episode_steps = 200
     manipulated_bodies = ("cube",)
-    default_object_point_share = 0.5
-    """Half the cloud on the cube: spread evenly, the cabinet leaves it about 8 of 256
-    points, and a policy trained on those placed its grasp near the mean cube position
+    default_object_point_share = 1.0
+    """The cloud is the cube's (the paper's simulated clouds are the segmented objects).
+    The cabinet never moves, so it adds nothing a policy can react to, and with it in the
+    cloud KADP's grasp ignored the cube's position: 20% success with the cloud spread
+    evenly, 6% with half of it on the cube, 68% with the cube alone
     (``examples/results/put_cube_in_cabinet_diagnosis.md``)."""
 
     def __init__(self, **kwargs) -> None:
