@@ -7,6 +7,7 @@ so they are built in one place.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from typing import Any
 
@@ -193,8 +194,6 @@ class EpisodeLog:
     def flush(self) -> None:
         if self.path is None or self._steps == 0:
             return
-        import json
-
         line = {
             "seed": self._seed,
             "steps": self._steps,
