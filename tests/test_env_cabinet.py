@@ -198,3 +198,16 @@ def test_nan_action_raises(env):
     action[2] = np.nan
     with pytest.raises(ValueError, match="finite"):
         env.step(action)
+
+
+def test_a_scene_with_few_hits_beside_the_object_still_gives_a_full_cloud():
+    """Farthest point sampling of a handful of points (fewer than fpsample's default tree needs)."""
+    from gym_kadp.pointcloud import downsample
+
+    rng = np.random.default_rng(0)
+    for hits in (2, 5, 17, 31):
+        points = rng.uniform(-1, 1, size=(hits, 3))
+        cloud = downsample(points, 1)
+        assert cloud.shape == (1, 3)
+        picked = downsample(points, hits - 1)
+        assert len({tuple(p) for p in picked}) == hits - 1  # distinct points, no repeats

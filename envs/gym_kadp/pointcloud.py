@@ -121,5 +121,7 @@ def downsample(points: np.ndarray, count: int) -> np.ndarray:
     if len(points) <= count:
         index = np.resize(np.arange(len(points)), count)
         return points[index].astype(np.float32)
-    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), count, h=5, start_idx=0)
+    # fpsample's tree needs 2**h <= points: fewer than 32 points get a shallower one.
+    height = min(5, int(np.log2(len(points))))
+    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), count, h=height, start_idx=0)
     return points[np.asarray(index, dtype=np.int64)].astype(np.float32)

@@ -170,7 +170,8 @@ def _farthest_points(points: np.ndarray, count: int, start_index: int) -> np.nda
     if len(points) <= count:
         return points[np.resize(np.arange(len(points)), count)].astype(np.float32)
     cloud = np.ascontiguousarray(points, dtype=np.float32)
-    index = fpsample.bucket_fps_kdline_sampling(cloud, count, h=FPS_TREE_HEIGHT, start_idx=start_index % len(points))
+    height = min(FPS_TREE_HEIGHT, int(np.log2(len(points))))  # fpsample needs 2**h <= points
+    index = fpsample.bucket_fps_kdline_sampling(cloud, count, h=height, start_idx=start_index % len(points))
     return cloud[np.asarray(index, dtype=np.int64)]
 
 

@@ -24,7 +24,8 @@ def farthest_point_subsample(points: torch.Tensor, count: int) -> torch.Tensor:
     if points.shape[-2] <= count:
         return points
     flat = points.detach().reshape(-1, points.shape[-2], 3).cpu().float().numpy()
-    indices = np.stack([fpsample.bucket_fps_kdline_sampling(cloud, count, h=3, start_idx=0) for cloud in flat])
+    height = min(3, int(np.log2(points.shape[-2])))  # fpsample needs 2**h <= points
+    indices = np.stack([fpsample.bucket_fps_kdline_sampling(cloud, count, h=height, start_idx=0) for cloud in flat])
     index = torch.as_tensor(indices, dtype=torch.long, device=points.device)
     gathered = torch.gather(points.reshape(-1, points.shape[-2], 3), 1, index[..., None].expand(-1, -1, 3))
     return gathered.reshape(*points.shape[:-2], count, 3)
