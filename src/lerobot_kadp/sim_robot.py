@@ -13,6 +13,10 @@ built from the depth images inside the policy's preprocessor by
 :class:`~lerobot_kadp.depth_pointcloud.DepthToPointCloudProcessorStep`, exactly as on a
 real arm. ``python -m lerobot_kadp.sim_robot`` (:func:`add_depth_step`) writes a copy of a
 checkpoint whose saved preprocessor starts with that step, set up for these cameras.
+
+Connected robots are listed in this process (:func:`connected_robot`) so that the
+``kadp_expert`` teleoperator (:mod:`lerobot_kadp.expert_teleop`) can plan on the env a
+robot simulates: that is how ``lerobot-record`` records the task's scripted expert.
 """
 
 from __future__ import annotations
@@ -46,6 +50,11 @@ if TYPE_CHECKING:
     from lerobot_kadp.depth_pointcloud import DepthCameraSpec, DepthToPointCloudProcessorStep
 
 logger = logging.getLogger(__name__)
+
+_CONNECTED: list[KADPSimRobot] = []
+"""kadp_sim robots connected in this process, in connection order: the in-process link
+through which the ``kadp_expert`` teleoperator finds the env it plans on (LeRobot hands a
+teleoperator nothing of the robot it drives)."""
 
 IMAGE_PREFIX = "observation.images."
 GRIPPER_CLOSE_THRESHOLD = 0.5  # gym_kadp.control's: closed at or above
@@ -173,6 +182,16 @@ class KADPSimRobot(Robot):
         return self._env
 
     @property
+    def episode(self) -> int:
+        """Index of the current episode since :meth:`connect` (its seed is ``seed + episode``)."""
+        return self._episode
+
+    @property
+    def episode_step(self) -> int:
+        """Commands the current episode has run so far (0 right after it started)."""
+        return self._steps
+
+    @property
     def finished(self) -> bool:
         """All ``num_episodes`` episodes are done; the arm no longer moves."""
         return bool(self.config.num_episodes) and self._episode >= self.config.num_episodes
@@ -210,11 +229,14 @@ class KADPSimRobot(Robot):
         self._episode_log = EpisodeLog(None if self.config.episode_log is None else str(self.config.episode_log))
         self._episode, self.results = 0, []
         self._start_episode()
+        _CONNECTED.append(self)
         logger.info(f"{self.name} connected: {self.config.task}, first seed {self.config.seed}.")
 
     @check_if_not_connected
     def disconnect(self) -> None:
         # An episode cut short by the end of the program is not logged: it has no outcome.
+        if self in _CONNECTED:
+            _CONNECTED.remove(self)
         for renderer in self._renderers.values():
             renderer.close()
         self._renderers = {}
@@ -336,6 +358,25 @@ class KADPSimRobot(Robot):
         """The cameras as the depth step sees them: keys, intrinsics, poses, masks."""
         scene = self._env.unwrapped
         return [scene_camera_spec(scene.model, scene.data, name, c) for name, c in self.config.cameras.items()]
+
+
+def connected_robot(robot_id: str | None = None) -> KADPSimRobot:
+    """The connected kadp_sim robot of this process with ``--robot.id`` ``robot_id``.
+
+    None accepts any id, as long as only one robot is connected. LookupError says what is
+    connected when there is no such robot or several.
+    """
+    found = [robot for robot in _CONNECTED if robot_id is None or robot.id == robot_id]
+    if len(found) == 1:
+        return found[0]
+    connected = [robot.id for robot in _CONNECTED]
+    if not found:
+        wanted = "a kadp_sim robot" if robot_id is None else f"a kadp_sim robot with id {robot_id!r}"
+        raise LookupError(
+            f"{wanted} must be connected in this process; connected kadp_sim ids: {connected}. The kadp_expert "
+            "teleoperator plans on the simulation of a kadp_sim robot (--robot.type=kadp_sim) in the same program."
+        )
+    raise LookupError(f"several kadp_sim robots are connected (ids {connected}); give the teleoperator a robot_id")
 
 
 def depth_step(

@@ -2,14 +2,16 @@
 
 LeRobot's ``register_third_party_plugins()`` imports every installed distribution whose
 name starts with ``lerobot_policy_`` by that exact name. Importing this module registers
-the ``kadp`` policy type, the ``kadp`` env type and KADP's processor steps with LeRobot's
-registries; :mod:`lerobot_kadp` itself stays free of LeRobot, so its kinematics core and
-``gym_kadp`` can be used without it.
+the ``kadp`` policy type, the ``kadp`` env type, the ``kadp_sim`` robot type, the
+``kadp_expert`` teleoperator type and KADP's processor steps with LeRobot's registries;
+:mod:`lerobot_kadp` itself stays free of LeRobot, so its kinematics core and ``gym_kadp``
+can be used without it.
 """
 
 from lerobot_kadp import processor_kadp  # noqa: F401  (registers the processor steps)
 from lerobot_kadp import depth_pointcloud  # noqa: F401  (registers kadp_depth_to_pointcloud)
 from lerobot_kadp import sim_robot  # noqa: F401  (registers the kadp_sim robot type)
+from lerobot_kadp import expert_teleop  # noqa: F401  (registers the kadp_expert teleoperator type)
 from lerobot_kadp.configuration_kadp import KADPConfig
 from lerobot_kadp.env_config import KADPEnvConfig
 
