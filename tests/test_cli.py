@@ -36,6 +36,8 @@ def test_bench_kinematics_prints_json_figures(tmp_path):
     assert figures["ik"]["cold_single"]["recovery_rate"] >= 0.9
     assert figures["ik"]["warm_single"]["median_ms"] > 0
     assert figures["ik"]["reference_mink_loop"]["median_ms"] > 0
+    batch = figures["ik"]["batch"]
+    assert batch["targets"] == 128 and batch["batched"]["median_ms"] > 0 and batch["mink_one_by_one"]["median_ms"] > 0
 
 
 def test_bench_kinematics_table_names_the_reference():
@@ -45,6 +47,7 @@ def test_bench_kinematics_table_names_the_reference():
     )
     assert done.returncode == 0, done.stderr
     assert "reference mink loop" in done.stdout
+    assert "mink one target at a time" in done.stdout
     assert "IK-MLP" in done.stdout
 
 

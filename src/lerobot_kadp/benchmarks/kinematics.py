@@ -126,6 +126,7 @@ def _ik_figures(robot: RobotKinematics, samples: int, chunks: int, tolerance: fl
         [solver.solve(t, q, chain=True).residual for t, q in zip(chunk_targets, chunk_start)]
     )
 
+    batch_figures = _batch_figures(robot, chunks)
     warm = summarize_ms(warm_times)
     ref = summarize_ms(reference_times)
     return {
@@ -149,6 +150,32 @@ def _ik_figures(robot: RobotKinematics, samples: int, chunks: int, tolerance: fl
             "chunks": chunks,
             "residual_mean_mm": float(chunk_residual.mean() * 1e3),
         },
+        "batch": batch_figures,
+    }
+
+
+def _batch_figures(robot: RobotKinematics, repeats: int, envs: int = 8, frames: int = 16) -> dict:
+    """One warm-started call for ``envs`` chunks of ``frames`` targets (a vector env's denoising
+    step) against the same targets solved by mink one at a time, interleaved."""
+    solver = robot.ik_solver
+    start, targets = _chunk_targets(robot, envs, frames, seed=23)
+    flat_targets = targets.reshape(-1, robot.num_nodes, 3)
+    flat_start = np.repeat(start, frames, axis=0)
+
+    def batched() -> None:
+        solver.solve(flat_targets, flat_start)
+
+    def one_by_one() -> None:
+        for target, q in zip(flat_targets, flat_start):
+            solver.solve_one(target, q)
+
+    batched_times, loop_times = time_interleaved(batched, one_by_one, [()] * max(3, repeats // 5))
+    batched_ms, loop_ms = summarize_ms(batched_times), summarize_ms(loop_times)
+    return {
+        "targets": int(len(flat_targets)),
+        "batched": batched_ms,
+        "mink_one_by_one": loop_ms,
+        "speedup": loop_ms["median_ms"] / batched_ms["median_ms"],
     }
 
 
@@ -250,6 +277,9 @@ def format_kinematics_table(figures: dict) -> str:
          f"recovery {cold['recovery_rate']:.1%} (1e-2 rad)"),
         ("IK chunk of 16 frames, median / p95 (ms)", f"{chunk['median_ms']:.3f} / {chunk['p95_ms']:.3f}",
          f"residual {chunk['residual_mean_mm']:.4f} mm"),
+        ("IK batch of 8 chunks x 16 frames, one call (ms)", f"{ik['batch']['batched']['median_ms']:.2f}",
+         f"mink one target at a time {ik['batch']['mink_one_by_one']['median_ms']:.2f} ms; "
+         f"{ik['batch']['speedup']:.1f}x faster"),
         ("IK safety over random targets", f"{safety['targets']}",
          f"{safety['limit_violations']} limit violations, {safety['non_finite']} non-finite"),
         ("IK-MLP joint error mean / p95 (rad)", f"{mlp['joint_mae_rad']:.4f} / {mlp['joint_p95_rad']:.4f}",

@@ -8,6 +8,10 @@ the mean node error is below a tolerance, the step stalls, or an iteration cap.
 All nodes form ONE mink task (:class:`NodePositionTask`): stacking their position
 errors and Jacobians once per iteration is what makes this several times cheaper than
 one FrameTask per node.
+
+Warm-started targets (a policy's chunks, every environment's at once) take the same QP
+step for the whole batch in one go (:mod:`lerobot_kadp.kinematics.batched_descent`); cold
+solves, with their closed-form seed and restarts, run through mink one target at a time.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import mink
 import mujoco
 import numpy as np
 
+from lerobot_kadp.kinematics.batched_descent import BatchedNodeDescent, DescentSettings
 from lerobot_kadp.kinematics.model import KinematicModel
 from lerobot_kadp.kinematics.seeding import SequentialAxisSeed
 
@@ -159,6 +164,11 @@ class NodeIK:
         self._task = NodePositionTask(self._model, self._site_ids, weights, self.options.lm_damping)
         box = JointBoxLimit.applies_to(self._model)
         self._limits = [JointBoxLimit(self._model) if box else mink.ConfigurationLimit(self._model, gain=1.0)]
+        self._batched = BatchedNodeDescent(
+            self._model, self._site_ids, weights, self.lower, self.upper,
+            DescentSettings(self.options.tolerance, self.options.stall_tolerance, self.options.lm_damping,
+                            self.options.damping),
+        ) if box else None
         self._seed = SequentialAxisSeed(self._model, self._site_ids)
         self._pin: tuple[int, float] | None = None
         self._iteration_cap = self.options.max_iterations
@@ -239,14 +249,19 @@ class NodeIK:
         self._pin = None
         self._iteration_cap = max_iterations or self.options.max_iterations
         try:
-            for i, target in enumerate(flat_nodes):
-                if chain and i % horizon != 0:
-                    start = q[i - 1]
-                else:
-                    start = None if flat_init is None else flat_init[i]
-                if flat_pins is not None:
-                    self._pin = (pinned_joint, flat_pins[i])
-                q[i], residual[i], iterations[i] = self.solve_one(target, start)
+            if flat_init is not None and self._batched is not None:
+                q, residual, iterations = self._solve_warm_batch(
+                    flat_nodes, flat_init, horizon if chain else None, pinned_joint, flat_pins
+                )
+            else:
+                for i, target in enumerate(flat_nodes):
+                    if chain and i % horizon != 0:
+                        start = q[i - 1]
+                    else:
+                        start = None if flat_init is None else flat_init[i]
+                    if flat_pins is not None:
+                        self._pin = (pinned_joint, flat_pins[i])
+                    q[i], residual[i], iterations[i] = self.solve_one(target, start)
         finally:
             self._task.pinned_joint = None
             self._pin = None
@@ -256,6 +271,53 @@ class NodeIK:
             residual=residual.reshape(leading),
             iterations=iterations.reshape(leading),
         )
+
+    def _solve_warm_batch(
+        self,
+        targets: np.ndarray,
+        q_init: np.ndarray,
+        horizon: int | None,
+        pinned_joint: int | None,
+        pins: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every warm-started target at once: (M, K, 3) targets, (M, J) starts.
+
+        With ``horizon`` (a chain), frame t of every chunk starts from frame t-1's answer,
+        so the batch runs frame by frame, all chunks together; otherwise in one go.
+        Targets that end above ``restart_residual`` are retried cold when ``restart_warm``.
+        """
+        starts = np.clip(q_init, self.lower, self.upper)
+        if pins is not None:
+            starts[:, pinned_joint] = pins
+        if horizon is None:
+            q, residual, iterations = self._batched.descend(targets, starts, self._iteration_cap, pinned_joint)
+        else:
+            q, residual = np.empty_like(starts), np.empty(len(targets))
+            iterations = np.empty(len(targets), dtype=np.int64)
+            for frame in range(horizon):
+                rows = np.arange(frame, len(targets), horizon)
+                if frame == 0:
+                    frame_starts = starts[rows]
+                else:
+                    frame_starts = q[rows - 1]
+                    if pins is not None:
+                        frame_starts[:, pinned_joint] = pins[rows]
+                q[rows], residual[rows], iterations[rows] = self._batched.descend(
+                    targets[rows], frame_starts, self._iteration_cap, pinned_joint
+                )
+        if self.options.restart_warm:
+            for i in np.flatnonzero(residual > self.options.restart_residual):
+                self._task.target[:] = targets[i]
+                if pins is not None:
+                    self._pin = (pinned_joint, pins[i])
+                for start in self._cold_starts(targets[i]):
+                    candidate, candidate_residual, used = self._descend(start)
+                    iterations[i] += used
+                    if candidate_residual < residual[i]:
+                        q[i], residual[i] = candidate, candidate_residual
+                    if residual[i] <= self.options.restart_residual:
+                        break
+        return q, residual, iterations
 
     def solve_one(self, target: np.ndarray, q_init: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
         """One already-validated target ``(num_nodes, 3)``: (q, residual, iterations)."""
