@@ -51,6 +51,7 @@ RECIPES: dict[str, TaskRecipe] = {
     "KitchenMicrowave-v0": TaskRecipe(),
     "KitchenHingeCabinet-v0": TaskRecipe(),
     "KitchenSlideCabinet-v0": TaskRecipe(),
+    "SO101PickCube-v0": TaskRecipe(eval_episodes=20),
 }
 """Recipe per experiment task. ``PickCube5-v0`` / ``PickCube13-v0`` are PickCube-v0 under the
 paper's 5- and 13-demonstration protocols (see :func:`env_task`)."""
