@@ -105,6 +105,21 @@ def _logged_samples_per_second(log: Path) -> float | None:
     return float(sorted(values)[len(values) // 2]) if values else None
 
 
+def _logged_data_loading_share(log: Path) -> float | None:
+    """Median over lerobot-train's log lines of ``data_s / updt_s``: how long a step waits for
+    its batch (loading and preprocessing) against how long the update takes."""
+    shares = []
+    for line in log.read_text().splitlines():
+        fields = dict(part.split(":", 1) for part in line.split() if part.startswith(("data_s:", "updt_s:")))
+        try:
+            data, update = float(fields["data_s"]), float(fields["updt_s"])
+        except (KeyError, ValueError):
+            continue
+        if update > 0:
+            shares.append(data / update)
+    return round(float(sorted(shares)[len(shares) // 2]), 3) if shares else None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-quickstart", description=__doc__)
     parser.add_argument("--task", default="PickCube-v0", help="a gym_kadp task or a recipe name (see --help's text)")
@@ -225,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         "eval_seeds": [EVAL_SEED, EVAL_SEED + args.eval_episodes - 1],
         "episode_successes": _episode_successes(info),
         "training_samples_per_s": _logged_samples_per_second(args.output / "train.log"),
+        "data_loading_share_of_update": _logged_data_loading_share(args.output / "train.log"),
         "video": str(videos[0]) if videos else None,
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
         "contacts": contact_summary(episode_log, range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
