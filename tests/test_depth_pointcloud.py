@@ -302,6 +302,16 @@ def test_a_camera_with_no_point_is_named_with_the_reason(scene):
         masked.observation({key("close"): scene["depth"]["close"], camera.mask_key: nothing})
 
 
+def test_a_masked_view_that_keeps_nothing_is_an_occlusion_when_another_sees(scene):
+    """An object hidden from one masked camera (behind the arm, a fixture) leaves the cloud to the others."""
+    hidden = DepthCameraSpec(**{**scene["cameras"][2].to_dict(), "mask_key": "observation.images.close_mask"})
+    both = make_step(scene, cameras=[scene["cameras"][0], hidden], num_points=32)
+    alone = make_step(scene, cameras=[scene["cameras"][0]], num_points=32)
+    frame = {key("front"): scene["depth"]["front"], key("close"): scene["depth"]["close"],
+             hidden.mask_key: np.zeros((HEIGHT, WIDTH), dtype=bool)}
+    np.testing.assert_array_equal(both.observation(frame)[POINTCLOUD_KEY], alone.observation(frame)[POINTCLOUD_KEY])
+
+
 def test_registered_when_lerobot_loads_the_plugin():
     """LeRobot's plugin discovery imports lerobot_policy_kadp; that must register the step."""
     script = (

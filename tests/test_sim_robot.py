@@ -28,6 +28,7 @@ from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnected
 from scipy.spatial import cKDTree  # noqa: E402
 
 import gym_kadp  # noqa: E402,F401  (registers the tasks)
+from lerobot_kadp.errors import SettingError  # noqa: E402
 from gym_kadp.scene import DEFAULT_POINTCLOUD_CAMERAS, DEFAULT_POINTCLOUD_RESOLUTION  # noqa: E402
 from lerobot_kadp.config_sim_robot import (  # noqa: E402
     DEFAULT_CAMERA_NAMES,
@@ -156,6 +157,23 @@ def test_the_arm_pollutes_a_cropped_cloud_and_a_mask_removes_it(make_robot):
     assert on_cube.max() < TOLERANCE
 
 
+def test_a_mask_of_the_manipulated_objects_gives_put_cube_in_cabinets_cube_only_cloud(make_robot):
+    """PutCubeInCabinet-v0 trains on the cube alone (object_point_share=1): masks of the
+    manipulated bodies rebuild that cloud from depth; masks of every task geom keep the cabinet."""
+    cameras = {name: KADPSimCameraConfig(mask=True) for name in ("front", "left", "top")}
+    cube_only = make_robot(task="PutCubeInCabinet-v0", seed=2, cameras=cameras, mask_objects="manipulated")
+    training, _ = ray_cast("PutCubeInCabinet-v0", 2, 256)  # 255 of its 256 points on the cube
+    cube = cube_only.env.unwrapped.cube_position
+    cloud = depth_step(cube_only.config, num_points=64).observation(images(cube_only.get_observation()))
+    cloud = cloud[POINTCLOUD_KEY].numpy()
+    assert np.abs(cloud - cube).max() < 0.03  # inside the 4 cm cube's box, with a margin
+    assert nearest(cloud, training).max() < 0.005
+    cube_only.disconnect()
+    everything = make_robot(task="PutCubeInCabinet-v0", seed=2, cameras=cameras)
+    cloud = depth_step(everything.config, num_points=64).observation(images(everything.get_observation()))
+    assert np.mean(np.abs(cloud[POINTCLOUD_KEY].numpy() - cube).max(axis=-1) > 0.05) > 0.5
+
+
 def test_send_action_steps_the_sim_through_the_safe_controller(make_robot):
     robot = make_robot(cameras=small_camera())
     scene = robot.env.unwrapped
@@ -215,16 +233,18 @@ def test_after_num_episodes_it_stops_moving_and_asks_the_program_to_stop(make_ro
 
 
 def test_bad_settings_and_misuse_say_what_was_expected(calibration_dir):
-    with pytest.raises(ValueError, match=r"Unknown kadp_sim task 'Juggle-v0'; known gym_kadp tasks: \[.*'PickCube-v0'"):
+    with pytest.raises(SettingError, match=r"Unknown kadp_sim task 'Juggle-v0'; known gym_kadp tasks: \[.*'PickCube-v0'"):
         KADPSimRobotConfig(task="Juggle-v0")
-    with pytest.raises(ValueError, match=r"Panda tasks on gym_kadp's own scene; 'KitchenMicrowave-v0' is not one"):
+    with pytest.raises(SettingError, match=r"Panda tasks on gym_kadp's own scene; 'KitchenMicrowave-v0' is not one"):
         KADPSimRobotConfig(task="KitchenMicrowave-v0")
-    with pytest.raises(ValueError, match=r"'SO101PickCube-v0' is not one"):
+    with pytest.raises(SettingError, match=r"'SO101PickCube-v0' is not one"):
         KADPSimRobotConfig(task="SO101PickCube-v0")  # gym_kadp's scene, another arm
-    with pytest.raises(ValueError, match=r"unknown scene camera 'wrist'; the scene has \['front'"):
+    with pytest.raises(SettingError, match=r"unknown scene camera 'wrist'; the scene has \['front'"):
         KADPSimRobotConfig(cameras={"wrist": KADPSimCameraConfig()})
-    with pytest.raises(ValueError, match="placement is a PickCube-v0 option"):
+    with pytest.raises(SettingError, match="placement is a PickCube-v0 option"):
         KADPSimRobotConfig(task="OpenDoor-v0", placement="demo5")
+    with pytest.raises(SettingError, match=r"mask_objects must be one of \['task', 'manipulated'\], got 'cube'"):
+        KADPSimRobotConfig(mask_objects="cube")
     robot = KADPSimRobot(KADPSimRobotConfig(calibration_dir=calibration_dir, cameras=small_camera()))
     with pytest.raises(DeviceNotConnectedError, match="connect"):
         robot.get_observation()

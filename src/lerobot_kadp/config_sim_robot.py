@@ -16,6 +16,8 @@ from pathlib import Path
 
 from lerobot.robots.config import RobotConfig
 
+from lerobot_kadp.errors import SettingError
+
 ROBOT_TYPE = "kadp_sim"
 NUM_JOINTS = 7
 JOINT_KEYS = [f"joint{i}.pos" for i in range(1, NUM_JOINTS + 1)]
@@ -33,6 +35,8 @@ this module does not load the task suite; a test keeps the two equal)."""
 
 MAX_UINT16_METRES = 65.535
 DEFAULT_MAX_RANGE = 10.0
+MASK_OBJECTS = ("task", "manipulated")
+"""What a camera mask keeps: every task geom, or only the bodies the task moves."""
 """Metres; farther surfaces read 0 ("no measurement"), about a RealSense D435's range."""
 
 
@@ -124,6 +128,10 @@ class KADPSimRobotConfig(RobotConfig):
             in view and in front of objects); then give each camera ``mask: true`` so that
             only task geoms reach the cloud.
         max_range: metres; depth beyond it reads 0, as a depth camera's range ends.
+        mask_objects: what a camera's mask keeps: ``task`` (the task's objects and
+            fixtures, every geom gym_kadp's clouds are cast against) or ``manipulated``
+            (only the bodies the task moves, e.g. PutCubeInCabinet-v0's cube: the depth
+            counterpart of a cloud with ``object_point_share=1``, that task's default).
         episode_log: a file that gets one JSON line per finished episode (seed, steps,
             success, contact counts; gym_kadp's episode-log format); episodes cut short by
             the end of the program are not written.
@@ -138,6 +146,7 @@ class KADPSimRobotConfig(RobotConfig):
     depth_sees_robot: bool = False
     max_range: float = DEFAULT_MAX_RANGE
     episode_log: Path | None = None
+    mask_objects: str = "task"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -145,24 +154,26 @@ class KADPSimRobotConfig(RobotConfig):
 
         # Bad names fail here, when the command line is read, before any policy is loaded.
         if self.task not in TASKS:
-            raise ValueError(f"Unknown kadp_sim task {self.task!r}; known gym_kadp tasks: {sorted(TASKS)}")
+            raise SettingError(f"Unknown kadp_sim task {self.task!r}; known gym_kadp tasks: {sorted(TASKS)}")
         if not is_scene_task(self.task):
-            raise ValueError(
+            raise SettingError(
                 f"kadp_sim drives the Panda tasks on gym_kadp's own scene; {self.task!r} is not one "
                 f"(FrankaKitchen's scene, or another arm): supported tasks are {scene_tasks()}"
             )
+        if self.mask_objects not in MASK_OBJECTS:
+            raise SettingError(f"mask_objects must be one of {list(MASK_OBJECTS)}, got {self.mask_objects!r}")
         if self.placement is not None and self.task != "PickCube-v0":
-            raise ValueError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
+            raise SettingError(f"placement is a PickCube-v0 option, not one of {self.task!r}")
         if self.num_episodes < 0:
-            raise ValueError(f"num_episodes must be >= 0 (0: no limit), got {self.num_episodes}")
+            raise SettingError(f"num_episodes must be >= 0 (0: no limit), got {self.num_episodes}")
         if self.episode_steps is not None and self.episode_steps < 1:
-            raise ValueError(f"episode_steps must be a positive number of steps (or unset), got {self.episode_steps}")
+            raise SettingError(f"episode_steps must be a positive number of steps (or unset), got {self.episode_steps}")
         if not (math.isfinite(self.max_range) and 0 < self.max_range <= MAX_UINT16_METRES):
-            raise ValueError(
+            raise SettingError(
                 f"max_range must be in (0, {MAX_UINT16_METRES}] metres (uint16 millimetres), got {self.max_range}"
             )
         if not self.cameras:
-            raise ValueError("kadp_sim needs at least one camera: the policy's point cloud is built from depth")
+            raise SettingError("kadp_sim needs at least one camera: the policy's point cloud is built from depth")
         from gym_kadp.scene import DEFAULT_CAMERAS
 
         known = [camera.name for camera in DEFAULT_CAMERAS]
@@ -170,13 +181,13 @@ class KADPSimRobotConfig(RobotConfig):
             if camera.scene_camera is None:
                 camera.scene_camera = name
             if camera.scene_camera not in known:
-                raise ValueError(f"camera {name!r}: unknown scene camera {camera.scene_camera!r}; the scene has {known}")
+                raise SettingError(f"camera {name!r}: unknown scene camera {camera.scene_camera!r}; the scene has {known}")
             if int(camera.width) < 1 or int(camera.height) < 1:
-                raise ValueError(f"camera {name!r}: width and height must be positive pixels, got {camera.width} x {camera.height}")
+                raise SettingError(f"camera {name!r}: width and height must be positive pixels, got {camera.width} x {camera.height}")
         keys = [key for name in self.cameras for key in camera_keys(name, self.cameras[name])]
         clashes = sorted({key for key in keys if keys.count(key) > 1 or key in (*JOINT_KEYS, GRIPPER_STATE_KEY)})
         if clashes:
-            raise ValueError(f"camera names give the observation keys {clashes} twice; rename the cameras")
+            raise SettingError(f"camera names give the observation keys {clashes} twice; rename the cameras")
 
 
 def camera_keys(name: str, camera: KADPSimCameraConfig) -> list[str]:

@@ -193,12 +193,15 @@ def depth_to_pointcloud(
 
     Raises:
         ValueError: a camera contributes no point (which, and why). A camera that sees
-            nothing would silently change the cloud the policy was trained on.
+            nothing would silently change the cloud the policy was trained on. The one
+            exception is a masked camera whose mask keeps no pixel while others see the
+            objects: the object is hidden from that view (behind the arm, a fixture), as
+            happens on a real robot, and the other views make the cloud.
     """
     missing = [k for c in cameras for k in (c.key, c.mask_key) if k is not None and k not in images]
     if missing:
         raise ValueError(f"expected depth images / masks {missing}; got {sorted(images)}")
-    merged, empty = [], []
+    merged, empty, occluded = [], [], []
     for camera in cameras:
         depth = images[camera.key]
         mask = None if camera.mask_key is None else images[camera.mask_key]
@@ -212,11 +215,11 @@ def depth_to_pointcloud(
                 f"{list(crop_low)} .. {list(crop_high)} (base frame, metres)"
             )
         elif mask is not None and len(measured := backproject_depth(depth, camera, max_depth)):
-            empty.append(f"{camera.key!r}: its mask {camera.mask_key!r} keeps none of its {len(measured)} valid pixels")
+            occluded.append(f"{camera.key!r}: its mask {camera.mask_key!r} keeps none of its {len(measured)} valid pixels")
         else:
             empty.append(f"{camera.key!r}: no valid depth (every pixel is 0, NaN, inf or beyond {max_depth} m)")
-    if empty:
-        raise ValueError("no point cloud from depth camera(s) " + "; ".join(empty))
+    if empty or not merged:
+        raise ValueError("no point cloud from depth camera(s) " + "; ".join(empty + occluded))
     return _farthest_points(np.concatenate(merged), num_points, fps_start_index)
 
 

@@ -224,6 +224,9 @@ class KADPSimRobot(Robot):
         if not self.config.depth_sees_robot:
             self._depth_option.geomgroup[ROBOT_VISUAL_GROUP] = 0
         self._task_geom = np.asarray(model.geom_group == TASK_GROUP)
+        if self.config.mask_objects == "manipulated":
+            moved = [model.body(name).id for name in env.unwrapped.manipulated_bodies]
+            self._task_geom &= np.isin(model.geom_bodyid, moved)
         self._far = float(model.vis.map.zfar * model.stat.extent)
         self._env = env
         self._episode_log = EpisodeLog(None if self.config.episode_log is None else str(self.config.episode_log))
