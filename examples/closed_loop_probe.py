@@ -8,6 +8,9 @@ them and run on the given seeds; per episode the probe prints
   where the task's object is (PutCubeInCabinet: the cube at reset; OpenDoor: the handle);
 * OpenDoor only: the largest hinge angle and the steps during which both fingers touched
   the handle, so a grasp that slips mid-swing shows;
+* PutCubeInCabinet only: the phase an episode got to (``missed``: the cube never left the
+  table; ``lifted``: carried but never inside the cabinet's opening; ``inside``: inside but not
+  placed in the back half), the highest the cube rose and where it ended;
 
 and at the end, for PutCubeInCabinet, the slope of grasp position against cube position
 per axis (1: the grasp follows the cube; 0: it ignores it). ``--finger-stiffness`` replays
@@ -57,6 +60,15 @@ def load(checkpoint: str, task: str, num_points: int):
     return policy, pre, post, env_pre
 
 
+def cabinet_phase(task, success: bool, highest: float, deepest: float) -> str:
+    """How far a PutCubeInCabinet episode got: missed / lifted / inside / placed."""
+    if success:
+        return "placed"
+    if deepest >= task.cabinet.front_x:
+        return "inside"
+    return "lifted" if highest > 0.05 else "missed"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", help="a pretrained_model folder")
@@ -86,6 +98,7 @@ def main() -> None:
         target = task.cube_position.copy() if not door else None
         row = {"seed": seed, "success": False}
         held_steps, largest = [], 0.0
+        highest, deepest = 0.0, -np.inf
         for step in range(task.max_episode_steps):
             batch = {k: (v[None] if isinstance(v, np.ndarray) else v) for k, v in observation.items()}
             with torch.no_grad():
@@ -98,6 +111,9 @@ def main() -> None:
                 if not door:
                     row["cube_mm"] = np.round(target * 1000).tolist()
             observation, _, terminated, truncated, info = env.step(action)
+            if not door:
+                cube_now = task.cube_position
+                highest, deepest = max(highest, float(cube_now[2])), max(deepest, float(cube_now[0]))
             if door:
                 largest = max(largest, task.hinge_angle)
                 if all(task.body_contact("door_handle", finger) for finger in FINGERS):
@@ -105,12 +121,18 @@ def main() -> None:
             if terminated or truncated:
                 row["success"] = bool(info["is_success"])
                 break
+        if not door:
+            row.update(phase=cabinet_phase(task, row["success"], highest, deepest),
+                       cube_max_height_mm=round(highest * 1000), cube_end_mm=np.round(task.cube_position * 1000).tolist())
         if door:
             row.update(max_hinge_deg=round(float(np.rad2deg(largest)), 1),
                        held_steps=[held_steps[0], held_steps[-1], len(held_steps)] if held_steps else None)
         rows.append(row)
         print(json.dumps(row), flush=True)
     summary = {"episodes": len(rows), "successes": sum(r["success"] for r in rows)}
+    if not door:
+        phases = [r["phase"] for r in rows]
+        summary["phases"] = {name: phases.count(name) for name in ("missed", "lifted", "inside", "placed")}
     grasped = [r for r in rows if "cube_mm" in r]
     if len(grasped) > 2:
         cube, grasp = np.array([r["cube_mm"] for r in grasped]), np.array([r["site_mm"] for r in grasped])

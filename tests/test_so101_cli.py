@@ -33,6 +33,18 @@ def test_so101_pick_cube_records_trains_and_evaluates(tmp_path):
     assert np.abs(states[:, :5]).max() > 57.3 and states[0, 5] > 95.0
     assert set(np.unique(actions[:, 5])) == {0.0, 100.0}
 
+    # kadp-train-ik-mlp mixes in the dataset's joints in radians, converted as the policy's preprocessor does.
+    from lerobot_kadp.cli.train_ik_mlp import dataset_joints
+    from lerobot_kadp.kinematics import load_robot
+
+    so101 = load_robot("so101")
+    joints = dataset_joints("local/so101_demo", data, so101.num_joints, convention=so101.description.convention)
+    assert joints.shape == (len(frames), so101.num_joints)
+    assert np.all(joints >= so101.lower - 1e-4) and np.all(joints <= so101.upper + 1e-4)  # radians, not degrees
+    # the joint that moves most moves by as many radians as the recording's degrees say
+    span_rad, span_deg = np.ptp(joints, axis=0), np.ptp(states[:, :5], axis=0)
+    np.testing.assert_allclose(span_rad, np.deg2rad(span_deg), rtol=1e-3, atol=1e-4)
+
     out = tmp_path / "train"
     env_args = ["--env.type=kadp", "--env.task=SO101PickCube-v0", f"--env.num_points={POINTS}", "--env.episode_length=10"]
     done = run(

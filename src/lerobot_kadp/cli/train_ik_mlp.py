@@ -18,8 +18,15 @@ from lerobot_kadp.kinematics import load_robot
 from lerobot_kadp.kinematics.registry import known_node_sets, known_robots
 
 
-def dataset_joints(repo_id: str, root: Path | None, num_joints: int, key: str = "observation.state") -> np.ndarray:
-    """The first ``num_joints`` columns of a LeRobot dataset's state, all frames."""
+def dataset_joints(
+    repo_id: str, root: Path | None, num_joints: int, key: str = "observation.state", convention=None,
+    gripper_max_opening: float = 1.0,
+) -> np.ndarray:
+    """The first ``num_joints`` columns of a LeRobot dataset's state, all frames, in radians.
+
+    ``convention``: the arm's dataset convention (e.g. the SO-101's degrees), converted
+    from as the policy's preprocessor converts; None for datasets already in radians.
+    """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset(repo_id, root=root)
@@ -30,6 +37,10 @@ def dataset_joints(repo_id: str, root: Path | None, num_joints: int, key: str = 
         raise ValueError(
             f"Dataset {repo_id!r}: {key!r} has shape {state.shape}, expected (frames, >= {num_joints}) joints"
         )
+    if convention is not None:
+        import torch
+
+        state = convention.state_to_internal(torch.from_numpy(state), gripper_max_opening).numpy()
     return state[:, :num_joints]
 
 
@@ -65,7 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     joints = None
     if args.dataset_repo_id is not None:
         try:
-            joints = dataset_joints(args.dataset_repo_id, args.dataset_root, robot.num_joints)
+            joints = dataset_joints(
+                args.dataset_repo_id, args.dataset_root, robot.num_joints,
+                convention=robot.description.convention, gripper_max_opening=robot.description.gripper_max_opening,
+            )
         except (ValueError, FileNotFoundError) as error:
             print(f"kadp-train-ik-mlp: error: {error}", file=sys.stderr)
             return 2
