@@ -169,6 +169,9 @@ class NodeIK:
             DescentSettings(self.options.tolerance, self.options.stall_tolerance, self.options.lm_damping,
                             self.options.damping),
         ) if box else None
+        self.batched_warm_starts = self._batched is not None
+        """Warm-started targets take the batched step (True) or go through mink one at a time
+        (False: the reference path, for A/B checks); always False for arms with non-box joints."""
         self._seed = SequentialAxisSeed(self._model, self._site_ids)
         self._pin: tuple[int, float] | None = None
         self._iteration_cap = self.options.max_iterations
@@ -249,7 +252,7 @@ class NodeIK:
         self._pin = None
         self._iteration_cap = max_iterations or self.options.max_iterations
         try:
-            if flat_init is not None and self._batched is not None:
+            if flat_init is not None and self._batched is not None and self.batched_warm_starts:
                 q, residual, iterations = self._solve_warm_batch(
                     flat_nodes, flat_init, horizon if chain else None, pinned_joint, flat_pins
                 )
