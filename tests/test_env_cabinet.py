@@ -11,7 +11,7 @@ import gym_kadp  # noqa: F401  (registers the gym_kadp/* ids)
 from gym_kadp.experts.base import run_episode
 from gym_kadp.experts.cabinet import INSERT_POSTURE, PutCubeInCabinetExpert
 from gym_kadp.experts.pick_cube import SITE_ABOVE_GRASP
-from gym_kadp.experts.planner import ArmPlanner, forward_rotation, top_down_rotation
+from gym_kadp.experts.planner import ArmPlanner, forward_rotation, minimum_jerk, retime_without_stops, top_down_rotation
 from gym_kadp.tasks.cabinet import CUBE_X_RANGE, CUBE_Y_RANGE, CUBE_YAW_RANGE
 from gym_kadp.tasks.pick_cube import CUBE_HALF_SIZE
 
@@ -141,6 +141,40 @@ def test_expert_puts_the_cube_in_the_back_without_touching_the_cabinet(seed):
         assert task.cube_position[0] >= task.cabinet.back_half_x
         assert record.infos[-1]["arm_scene_contact_steps"] == 0
         assert len(record.actions) < task.max_episode_steps
+    finally:
+        environment.close()
+
+
+def test_joined_moves_keep_their_path_and_duration_but_stop_only_at_the_ends():
+    start, corner, end = np.zeros(7), np.full(7, 0.5), np.r_[np.full(3, 0.5), np.full(4, 1.0)]
+    first, second = minimum_jerk(start, corner, 20), minimum_jerk(corner, end, 10)
+    speeds = lambda path: np.linalg.norm(np.diff(np.vstack([start, path]), axis=0), axis=1)  # noqa: E731
+    separate = speeds(np.vstack([first, second]))
+    assert separate[19:21].max() < 0.1 * separate.max()  # separately: nearly still at the corner
+    joined = retime_without_stops(start, [first, second])
+    assert speeds(joined)[19:21].min() > 0.3 * speeds(joined).max()  # joined: going strong there
+    assert joined.shape == (30, 7)
+    np.testing.assert_allclose(joined[-1], end, atol=1e-12)
+    # on the same polyline: every point lies on one of the two straight legs
+    on_first = np.abs(joined - joined[:, :1]).max(axis=1) < 1e-12
+    on_second = np.all(np.isclose(joined[:, :3], 0.5), axis=1)
+    assert np.all(on_first | on_second)
+    assert speeds(joined)[2:-2].min() > 0.05 * speeds(joined).max()  # it slows down only at the ends
+
+
+def test_expert_carries_the_cube_in_one_motion_from_the_lift_to_the_release():
+    """The arm stands still only at the lift's end and for the release, never between
+    the swing, the descent and the insertion (a policy stalled where it did)."""
+    environment = make_env()
+    try:
+        record = run_episode(environment, PutCubeInCabinetExpert(), 3, finish_plan=True)
+        actions = np.asarray(record.actions)
+        closed = np.flatnonzero(actions[:, 7] > 0.5)
+        carrying = actions[closed[0] : closed[-1] + 1, :7]
+        still = np.abs(np.diff(carrying, axis=0)).max(axis=1) < 1e-4
+        runs = np.diff(np.flatnonzero(np.diff(np.r_[0, still.astype(int), 0])).reshape(-1, 2), axis=1).ravel()
+        assert len(runs) <= 3, f"stops while carrying: {runs}"  # grasp hold, lift end, before the release
+        assert record.success
     finally:
         environment.close()
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
 from gym_kadp.experts.pick_cube import SITE_ABOVE_GRASP
-from gym_kadp.experts.planner import forward_rotation, top_down_rotation
+from gym_kadp.experts.planner import forward_rotation, retime_without_stops, top_down_rotation
 from gym_kadp.tasks.pick_cube import CUBE_HALF_SIZE
 
 PREGRASP_HEIGHT = 0.15
@@ -71,15 +71,18 @@ class PutCubeInCabinetExpert(ScriptedExpert):
         carry_z = cabinet.floor_z + CUBE_HALF_SIZE + RELEASE_DROP
         high = np.array([SWING_TO[0], cabinet.center_y, SWING_TO[1]])
         q_high = planner.solve_pose(high, level, INSERT_POSTURE, posture=INSERT_POSTURE)
-        q = plan.add(planner.joint_move(q, q_high, minimum_seconds=3.0), GRIPPER_CLOSE_COMMAND)
+        swing = planner.joint_move(q, q_high, minimum_seconds=3.0)
         front = np.array([APPROACH_X, cabinet.center_y, carry_z])
-        q = plan.add(planner.linear_move(q, front, level, seconds=1.5, posture=INSERT_POSTURE), GRIPPER_CLOSE_COMMAND)
-        q_front = q
+        descent = planner.linear_move(q_high, front, level, seconds=1.5, posture=INSERT_POSTURE)
+        q_front = descent[-1]
 
         # In, level and straight; let go; straight out again.
         place_x = cabinet.back_x - CUBE_HALF_SIZE - BACK_MARGIN - SITE_ABOVE_GRASP
         inside = np.array([place_x, cabinet.center_y, carry_z])
-        q = plan.add(planner.linear_move(q, inside, level, seconds=2.0, posture=INSERT_POSTURE), GRIPPER_CLOSE_COMMAND)
+        insertion = planner.linear_move(q_front, inside, level, seconds=2.0, posture=INSERT_POSTURE)
+        # Swing, descent and insertion as ONE motion: a policy that saw the arm stand still
+        # between two of them (the arm at rest looks the same arriving and leaving) stalled there.
+        q = plan.add(retime_without_stops(q, [swing, descent, insertion]), GRIPPER_CLOSE_COMMAND)
         q = plan.hold(q, 2, GRIPPER_CLOSE_COMMAND)
         q = plan.hold(q, 6, GRIPPER_OPEN_COMMAND)
         q = plan.add(planner.linear_move(q, front, level, seconds=1.5, posture=q_front), GRIPPER_OPEN_COMMAND)

@@ -43,6 +43,24 @@ def minimum_jerk(q_from: np.ndarray, q_to: np.ndarray, steps: int) -> np.ndarray
     return q_from + s[:, None] * (q_to - q_from)
 
 
+def retime_without_stops(q_from: np.ndarray, paths: list[np.ndarray]) -> np.ndarray:
+    """The joint paths one after another, re-timed by ONE min-jerk law over their joint-space length.
+
+    Each planned move starts and ends at rest. Where two of them meet the arm is still for
+    a few control steps, and a policy that sees the arm standing there cannot tell arriving
+    from leaving: it can stay put for good. Re-timing the joined path keeps its geometry
+    (it passes the same waypoints, interpolated along the polyline) and its duration, but
+    the arm is at rest only at the two ends. Its average speed along the path is the
+    length-weighted average of the separate moves', so it is no faster than the fastest.
+    """
+    waypoints = np.concatenate([np.asarray(q_from, dtype=float)[None], *[np.atleast_2d(p) for p in paths]])
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
+    steps = len(waypoints) - 1
+    t = np.arange(1, steps + 1) / steps
+    arc = lengths[-1] * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    return np.column_stack([np.interp(arc, lengths, waypoints[:, j]) for j in range(waypoints.shape[1])])
+
+
 class ArmPlanner:
     """Pose IK (mink FrameTask + PostureTask under joint limits) and joint paths."""
 
