@@ -228,6 +228,10 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         )
         self.pixel_cameras = tuple(pixel_cameras)
         self.image_size = image_size
+        # FrankaKitchen's four lights cast 4096-px shadow maps: about 1 s per frame with
+        # software GL, 12x the frame without them. Frames (videos, pixel observations) are
+        # for people to look at; the point clouds are ray-cast and never see lights.
+        self.model.light_castshadow[:] = 0
         self._renderer = LazyRenderer(self.model, image_size)
 
         self.controller = JointTargetController(
