@@ -77,5 +77,14 @@ def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     assert "heatmap_PickCube5-v0.png" in report and (out / "heatmap_PickCube5-v0.png").is_file()
     again = run(*args, timeout=300)
     assert again.returncode == 0 and "1 of 1 runs already finished; 0 to go" in again.stdout
+    # An evaluation lost after training (its result removed) is redone without training again.
+    weights = run_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    trained_at = weights.stat().st_mtime_ns
+    (out / "results" / "PickCube5-v0__dp3_joint__seed4.json").unlink()
+    redone = run(*args, "--reuse-training", timeout=600)
+    assert redone.returncode == 0, redone.stdout[-3000:] + redone.stderr[-3000:]
+    assert "--reuse-training" in redone.stdout and weights.stat().st_mtime_ns == trained_at
+    reevaluated = json.loads((out / "results" / "PickCube5-v0__dp3_joint__seed4.json").read_text())
+    assert reevaluated["reused_training"] and reevaluated["episode_successes"] == result["episode_successes"]
     bad = run(script("kadp-experiment"), "run", "--output", str(out), "--tasks", "NoSuchTask-v0")
     assert bad.returncode == 2 and "unknown tasks" in bad.stderr

@@ -66,22 +66,34 @@ def _commit() -> str | None:
     return done.stdout.strip() or None if done.returncode == 0 else None
 
 
-def quickstart_command(output: Path, cell: Cell, overrides: dict[str, int | float]) -> list[str]:
-    """The kadp-quickstart command line of one cell (``overrides``: recipe fields, e.g. steps)."""
+def trained_checkpoint(output: Path, cell: Cell) -> Path:
+    """Where a cell's training run leaves its last checkpoint."""
+    return output / cell.task / cell.name / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+def quickstart_command(
+    output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False
+) -> list[str]:
+    """The kadp-quickstart command line of one cell (``overrides``: recipe fields, e.g. steps).
+
+    ``reuse_training``: evaluate the cell's finished training run again rather than train anew
+    (an evaluation that was interrupted); a cell without a finished run trains as usual.
+    """
     flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes"}
+    reuse = reuse_training and (trained_checkpoint(output, cell) / "model.safetensors").is_file()
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
         "--data", str(output / cell.task / "data"), "--output", str(output / cell.task / cell.name),
-        "--overwrite-training",
+        "--reuse-training" if reuse else "--overwrite-training",
     ]
     for name, value in overrides.items():
         command += [flags[name], str(value)]
     return command + [f"--policy-arg={flag}" for flag in VARIANTS[cell.variant]]
 
 
-def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float]) -> dict:
+def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False) -> dict:
     """Run one cell through kadp-quickstart and write its result file; returns the result."""
-    command = quickstart_command(output, cell, overrides)
+    command = quickstart_command(output, cell, overrides, reuse_training)
     commit = _commit()  # what the run starts from (an editable install picks up later edits too)
     started = time.perf_counter()
     log = output / cell.task / f"{cell.name}.log"
@@ -104,13 +116,16 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float]) -> dic
     return result
 
 
-def run_grid(output: Path, cells: list[Cell], overrides: dict[str, int | float], progress: bool = True) -> None:
+def run_grid(
+    output: Path, cells: list[Cell], overrides: dict[str, int | float], progress: bool = True,
+    reuse_training: bool = False,
+) -> None:
     """Run every unfinished cell in order, rendering the report after each."""
     todo = [cell for cell in cells if not result_path(output, cell).is_file()]
     print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
     for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
-        tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides))}")
-        result = run_cell(output, cell, overrides)
+        tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides, reuse_training))}")
+        result = run_cell(output, cell, overrides, reuse_training)
         tqdm.write(f"   {cell.name}: {result['success_rate_percent']:.0f}% in {result['wall_minutes']} min")
         write_report(output)
 

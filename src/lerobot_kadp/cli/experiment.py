@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--episodes", type=int, help="override every recipe's demonstrations")
     run.add_argument("--eval-episodes", type=int, help="override every recipe's evaluation episodes")
     run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--reuse-training", action="store_true",
+                     help="an unfinished cell whose training run finished is evaluated again, not retrained")
     commands.add_parser("report", parents=[common], help="render results.md and the chart from the finished runs")
     args = parser.parse_args(argv)
 
@@ -45,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         parser.error(str(error))
     overrides = {name: getattr(args, name) for name in ("steps", "episodes", "eval_episodes") if getattr(args, name)}
-    run_grid(args.output, cells, overrides, progress=not args.no_progress)
+    run_grid(args.output, cells, overrides, progress=not args.no_progress, reuse_training=args.reuse_training)
     print(write_report(args.output).read_text())
     return 0
 

@@ -142,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy-arg", action="append", default=[], metavar="FLAG",
                         help="extra lerobot-train policy flag, e.g. --policy-arg=--policy.action_space=ee (repeatable)")
     parser.add_argument("--overwrite-training", action="store_true", help="replace an earlier training run")
+    parser.add_argument("--reuse-training", action="store_true",
+                        help="evaluate the last checkpoint of an earlier training run in --output instead of training "
+                             "again (e.g. after an interrupted evaluation)")
     args = parser.parse_args(argv)
     bad = [flag for flag in args.policy_arg if not flag.startswith("--policy.")]
     if bad:
@@ -162,8 +165,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--lr must be > 0, got {args.lr}")
     task = env_task(args.task)
     train_dir = args.output / "train"
-    if train_dir.exists() and not args.overwrite_training:
-        parser.error(f"{train_dir} exists; pass --overwrite-training or another --output")
+    checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+    if args.reuse_training and args.overwrite_training:
+        parser.error("--reuse-training and --overwrite-training exclude each other")
+    if args.reuse_training and not (checkpoint / "model.safetensors").is_file():
+        parser.error(f"--reuse-training needs a finished training run: {checkpoint} has no model.safetensors")
+    if train_dir.exists() and not (args.overwrite_training or args.reuse_training):
+        parser.error(f"{train_dir} exists; pass --overwrite-training, --reuse-training or another --output")
     args.output.mkdir(parents=True, exist_ok=True)
     bin_dir = Path(sys.executable).parent
     started = time.perf_counter()
@@ -182,9 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("  " + json.dumps(summary), flush=True)
 
-    if train_dir.exists():
-        import shutil
+    import shutil
 
+    if train_dir.exists() and not args.reuse_training:
         shutil.rmtree(train_dir)
     from gym_kadp import task_robot
 
@@ -194,24 +202,30 @@ def main(argv: list[str] | None = None) -> int:
         f"--policy.robot={robot}"
     ]
     variant = " ".join(args.policy_arg) or "defaults"
-    print(f"[2/3] training KADP (cpu preset, {variant}) for {args.steps} steps", flush=True)
     env_flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
     if args.object_point_share is not None:
         env_flags.append(f"--env.object_point_share={args.object_point_share}")
     # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
     eval_flags = [*env_flags, "--env.placement=eval25"] if recipe.placement else env_flags
-    _run(
-        [
-            str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
-            "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *robot_flags, *args.policy_arg, f"--dataset.repo_id={repo_id}",
-            f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}", f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0",
-            f"--save_freq={args.steps}", f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
-        ],
-        args.output / "train.log",
-    )
+    if args.reuse_training:
+        print(f"[2/3] reusing the training run in {train_dir}", flush=True)
+    else:
+        print(f"[2/3] training KADP (cpu preset, {variant}) for {args.steps} steps", flush=True)
+        _run(
+            [
+                str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
+                "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *robot_flags, *args.policy_arg,
+                f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
+                f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0", f"--save_freq={args.steps}",
+                f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
+            ],
+            args.output / "train.log",
+        )
 
     print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
     eval_dir = args.output / "eval"
+    if eval_dir.exists():
+        shutil.rmtree(eval_dir)  # an earlier evaluation's videos would mix with this one's
     episode_log = args.output / "eval_episodes.jsonl"
     episode_log.unlink(missing_ok=True)
     _run(
@@ -245,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
         "contacts": contact_summary(episode_log, range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
         "minutes": round((time.perf_counter() - started) / 60, 1),
+        "reused_training": bool(args.reuse_training),
     }
     (args.output / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result))
