@@ -43,7 +43,7 @@ def solve_box_qp(
     holds the free variables that left the box. A problem of n unknowns settles in at most
     a few passes; the answer is clipped to the box in any case.
     """
-    count, size = linear.shape
+    size = linear.shape[1]
     x = -np.linalg.solve(hessian, linear[..., None])[..., 0]
     at_lower = x < lower - tolerance
     at_upper = x > upper + tolerance
