@@ -36,11 +36,6 @@ TASK = "PickCube-v0"
 CAMERA = {"front": KADPSimCameraConfig(width=40, height=30)}
 
 
-@pytest.fixture(scope="module")
-def calibration_dir(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("calibration")  # LeRobot's devices make one; keep it out of HOME
-
-
 @pytest.fixture
 def devices(calibration_dir):
     """Makes connected kadp_sim robots and kadp_expert teleoperators; disconnects them after the test."""

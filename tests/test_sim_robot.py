@@ -45,11 +45,6 @@ from test_cli import run  # noqa: E402
 TOLERANCE = 0.003  # metres: 1 mm depth quantisation plus the ray caster's own rounding
 
 
-@pytest.fixture(scope="module")
-def calibration_dir(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("calibration")  # LeRobot's Robot makes one; keep it out of HOME
-
-
 @pytest.fixture
 def make_robot(calibration_dir):
     """Connected robots, disconnected after the test."""
