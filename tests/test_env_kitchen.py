@@ -163,3 +163,17 @@ def test_kitchen_expert_reuses_its_opening_plan(slide):
     assert expert.opening_plan(slide) is first
     assert not np.allclose(expert._actions[0, :7], start_first)  # each episode starts from its own joints
     np.testing.assert_allclose(expert._actions[-1, :7], first.path[-1])
+
+
+@pytest.mark.parametrize("task", ["KitchenMicrowave-v0", "KitchenHingeCabinet-v0", "KitchenSlideCabinet-v0"])
+def test_the_kitchen_tasks_robot_has_the_limits_the_env_executes(task):
+    """The policy's IK and command clamp use the same limits FrankaKitchen clips its targets to."""
+    from lerobot_kadp.kinematics import load_robot
+
+    env = gym.make(f"gym_kadp/{task}", **SMALL)
+    robot = load_robot(gym_kadp.task_robot(task))
+    np.testing.assert_allclose(robot.lower, env.unwrapped.joint_lower, atol=1e-6)
+    np.testing.assert_allclose(robot.upper, env.unwrapped.joint_upper, atol=1e-6)
+    # Joint 6 is where the kitchen is tighter than the arm's model.
+    assert robot.lower[5] == 0.0 and load_robot("panda").lower[5] < 0.0
+    env.close()

@@ -76,7 +76,7 @@ def test_a_urdf_description_file_agrees_with_the_mjcf(arm_folder):
 
 
 def test_dict_round_trip_is_plain_json_and_rebuilds_the_same_description():
-    for name in ("panda", "so101"):
+    for name in ("panda", "panda_kitchen", "so101"):
         description = get_description(name)
         data = description_to_dict(description)
         assert description_from_dict(json.loads(json.dumps(data))) == description
@@ -105,6 +105,28 @@ def test_a_listed_node_set_that_does_not_determine_the_configuration_is_refused(
     path = _write(arm_folder, "underdetermined", model_file="model/so101_new_calib.xml", base_body="base",
                   node_sets={"four": arm_nodes})
     assert read_description_file(path).determining_node_sets == ()
+
+
+def test_joint_limits_tighten_the_models_range_and_are_checked():
+    from dataclasses import replace
+
+    from lerobot_kadp.kinematics.model import build_kinematic_model
+
+    panda = get_description("panda")
+    joint = panda.joint_names[3]
+    base = build_kinematic_model(panda, ())
+    tight = build_kinematic_model(replace(panda, name="tight", joint_limits={joint: (-2.0, 5.0)}), ())
+    # Intersected with the model's range: the lower bound tightens, the upper one stays the model's.
+    assert tight.lower[3] == -2.0 and tight.upper[3] == base.upper[3]
+    np.testing.assert_array_equal(np.delete(tight.lower, 3), np.delete(base.lower, 3))
+    with pytest.raises(ValueError, match="joint_limits names 'elbow'"):
+        replace(panda, name="bad", joint_limits={"elbow": (0.0, 1.0)})
+    with pytest.raises(ValueError, match="lower < upper"):
+        replace(panda, name="bad", joint_limits={joint: (1.0, 0.0)})
+    with pytest.raises(ValueError, match="leave nothing of its range"):
+        build_kinematic_model(replace(panda, name="bad", joint_limits={joint: (0.0, 1.0)}), ())
+    with pytest.raises(DescriptionError, match="joint_limits.*needs 2 values"):
+        description_from_dict({**description_to_dict(panda), "name": "bad", "joint_limits": {joint: [0.0]}})
 
 
 def test_the_panda_ablation_node_set_fails_the_check_by_name():

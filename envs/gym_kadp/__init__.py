@@ -24,8 +24,14 @@ TASKS: dict[str, tuple[str, int]] = {
 }
 """Task name -> (entry point, step limit at 10 Hz)."""
 
-TASK_ROBOTS: dict[str, str] = {"SO101PickCube-v0": "so101"}
-"""The robot description of each task that is not a Panda task."""
+TASK_ROBOTS: dict[str, str] = {
+    "SO101PickCube-v0": "so101",
+    "KitchenMicrowave-v0": "panda_kitchen",
+    "KitchenHingeCabinet-v0": "panda_kitchen",
+    "KitchenSlideCabinet-v0": "panda_kitchen",
+}
+"""The robot description of each task that is not the plain Panda (the kitchen's Panda has
+FrankaKitchen's tighter joint-6 bound)."""
 
 
 def task_robot(task: str) -> str:

@@ -59,7 +59,8 @@ class KADPConfig(PreTrainedConfig):
 
     Args:
         robot: name of the arm description the node features are computed for: a
-            built-in arm (``panda``, ``so101``) or the one ``robot_file`` describes.
+            built-in arm (``panda``, ``panda_kitchen``: the Panda within FrankaKitchen's joint
+            bounds, ``so101``) or the one ``robot_file`` describes.
         nodes: node set on the arm body that represents state and action; unset, the
             arm's default (the Panda's ``node8``, the paper's default, whose ablations are
             ``node5`` and ``node3``; the SO-101's ``node6``).

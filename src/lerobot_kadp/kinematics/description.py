@@ -107,6 +107,11 @@ class RobotDescription:
         convention: units and names of the robot's own joint interface and datasets
             (see :class:`~lerobot_kadp.kinematics.convention.JointConvention`); None means
             they are the kinematics core's own (radians, opening, command).
+        joint_limits: tighter ``(lower, upper)`` limits than the model's for the named
+            joints. A controller that clips its targets inside the model's range (FrankaKitchen
+            holds the Panda's joint 6 at >= 0) would otherwise move the arm somewhere the IK
+            did not solve for; with the controller's limits the IK, the IK-MLP and the command
+            clamp all keep inside what the robot executes.
     """
 
     name: str
@@ -128,6 +133,7 @@ class RobotDescription:
     workspace_low: tuple[float, float, float] = (-0.4, -0.8, -0.1)
     workspace_high: tuple[float, float, float] = (1.1, 0.8, 1.3)
     convention: JointConvention | None = None
+    joint_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def node_set_default(self) -> str:
@@ -166,6 +172,13 @@ class RobotDescription:
                 f"Robot {self.name!r}: workspace_low/high need 3 values each with low < high, "
                 f"got {self.workspace_low} and {self.workspace_high}"
             )
+        for joint, limits in self.joint_limits.items():
+            if joint not in self.joint_names:
+                raise ValueError(
+                    f"Robot {self.name!r}: joint_limits names {joint!r}, not one of its joints {list(self.joint_names)}"
+                )
+            if len(limits) != 2 or not float(limits[0]) < float(limits[1]):
+                raise ValueError(f"Robot {self.name!r}: joint_limits[{joint!r}] needs (lower, upper) with lower < upper, got {limits}")
         if self.convention is not None and self.convention.num_joints != n:
             raise ValueError(
                 f"Robot {self.name!r}: its convention describes {self.convention.num_joints} joints, "

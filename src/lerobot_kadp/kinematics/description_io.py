@@ -30,7 +30,7 @@ for a description file that names none."""
 FILE_KEYS = frozenset({
     "name", "model_file", "mjcf", "base_body", "joint_names", "frozen_joints", "home", "velocity_limits",
     "end_effector", "gripper_pads", "node_sets", "determining_node_sets", "default_node_set",
-    "gripper_max_opening", "workspace_low", "workspace_high", "convention",
+    "gripper_max_opening", "workspace_low", "workspace_high", "convention", "joint_limits",
     "asset_package", "asset_dir", "mesh_dirs",
 })
 
@@ -189,6 +189,10 @@ def description_from_dict(data: dict[str, Any]) -> RobotDescription:
             workspace_low=_floats(data.get("workspace_low", defaults["workspace_low"].default), "workspace_low", 3),  # type: ignore[arg-type]
             workspace_high=_floats(data.get("workspace_high", defaults["workspace_high"].default), "workspace_high", 3),  # type: ignore[arg-type]
             convention=convention,
+            joint_limits={
+                str(joint): _floats(limits, f"joint_limits.{joint}", 2)  # type: ignore[misc]
+                for joint, limits in dict(data.get("joint_limits") or {}).items()
+            },
         )
     except DescriptionError:
         raise

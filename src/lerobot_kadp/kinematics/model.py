@@ -130,6 +130,20 @@ def _freeze_joint(spec: mujoco.MjSpec, joint_name: str, value: float) -> None:
     spec.delete(joint)
 
 
+def _tighten_joint_range(spec: mujoco.MjSpec, joint_name: str, limits: tuple[float, float]) -> None:
+    """Intersect a joint's range with ``limits``; an empty intersection is an error."""
+    joint = spec.joint(joint_name)
+    if joint is None:
+        raise ValueError(f"joint_limits names {joint_name!r}, which is not in the model")
+    low, high = float(limits[0]), float(limits[1])
+    if joint.range[0] < joint.range[1]:  # the model gives a range: keep inside it too
+        low, high = max(low, float(joint.range[0])), min(high, float(joint.range[1]))
+    if not low < high:
+        raise ValueError(f"joint_limits {tuple(limits)} of {joint_name!r} leave nothing of its range {tuple(joint.range)}")
+    joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    joint.range = [low, high]
+
+
 def _quat_rotate(quat: np.ndarray, vector: np.ndarray) -> np.ndarray:
     out = np.zeros(3)
     mujoco.mju_rotVecQuat(out, vector, quat / np.linalg.norm(quat))
@@ -164,6 +178,8 @@ def build_kinematic_model(description: RobotDescription, nodes: tuple[NodeSpec, 
         spec.delete(actuator)
     for joint_name, value in description.frozen_joints.items():
         _freeze_joint(spec, joint_name, value)
+    for joint_name, limits in description.joint_limits.items():
+        _tighten_joint_range(spec, joint_name, limits)
     base = spec.body(description.base_body)
     if base is None:
         raise ValueError(f"Robot {description.name!r}: base body {description.base_body!r} not in model")

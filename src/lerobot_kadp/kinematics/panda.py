@@ -35,6 +35,8 @@ ablations). Those two do not determine the configuration uniquely, as the paper 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from lerobot_kadp.kinematics.description import EndEffectorFrame, NodeSpec, RobotDescription
 
 _JOINT_PREFIX = "robot:panda0_"
@@ -98,3 +100,12 @@ PANDA = RobotDescription(
     default_node_set="node8",
     gripper_pads=_node_set("finger_left", "finger_right"),
 )
+
+PANDA_KITCHEN = replace(PANDA, name="panda_kitchen", joint_limits={f"{_JOINT_PREFIX}joint6": (0.0, 3.75)})
+"""The Panda as FrankaKitchen drives it: the same arm, with joint 6 held at >= 0.
+
+FrankaKitchen clips its actuator targets to its own position bounds, which keep this
+model's joint 6 (offset by -pi/2 from Franka's convention) non-negative. Its demonstrations
+ride on that bound while a hinged door swings open; a policy whose IK may go below it would
+have its commands clipped to a pose it did not solve for.
+"""

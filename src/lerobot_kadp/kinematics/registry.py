@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from lerobot_kadp.kinematics.description import END_EFFECTOR_NODE_SET, NodeSpec, RobotDescription
-from lerobot_kadp.kinematics.panda import PANDA
+from lerobot_kadp.kinematics.panda import PANDA, PANDA_KITCHEN
 from lerobot_kadp.kinematics.so101 import SO101
 
-_ROBOTS: dict[str, RobotDescription] = {PANDA.name: PANDA, SO101.name: SO101}
+_ROBOTS: dict[str, RobotDescription] = {robot.name: robot for robot in (PANDA, PANDA_KITCHEN, SO101)}
 _BUILT_IN = frozenset(_ROBOTS)
 
 
