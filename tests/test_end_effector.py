@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_kadp.arm_representation import EndEffectorRepresentation
+from lerobot_kadp.action_spaces import DiffusionSettings, PoseSpace
 from lerobot_kadp.kinematics import load_robot
 from lerobot_kadp.kinematics.end_effector import frame_points_to_pose, pose_to_frame_points
 from lerobot_kadp.workspace import WorkspaceNormalizer
@@ -71,15 +71,15 @@ def test_pinned_values_are_validated(frame):
 
 
 @pytest.mark.parametrize("redundant_joint", [None, 0])
-def test_end_effector_representation_decodes_its_own_encoding(panda, redundant_joint):
-    representation = EndEffectorRepresentation("panda", WORKSPACE, redundant_joint)
+def test_the_pose_space_decodes_its_own_encoding(panda, redundant_joint):
+    space = PoseSpace("panda", WORKSPACE, DiffusionSettings(), redundant_joint)
     joints = smooth_chunks(panda)
-    features = representation.encode(joints)
+    features = space.encode(joints)
     assert features.shape == (3, 8, 9 if redundant_joint is None else 10)
-    decoded = representation.decode(features, joints[:, 0].numpy() + 0.03)
-    assert decoded.ik_error.shape == (3,) and float(decoded.ik_error.max()) < 1e-4
-    torch.testing.assert_close(representation.encode(decoded.joints), features, atol=1e-3, rtol=0)
-    assert np.all(decoded.joints.numpy() >= panda.lower - 1e-6) and np.all(decoded.joints.numpy() <= panda.upper + 1e-6)
+    decoded, ik_error = space.decode(features, joints[:, 0].numpy() + 0.03)
+    assert ik_error.shape == (3,) and float(ik_error.max()) < 1e-4
+    torch.testing.assert_close(space.encode(decoded), features, atol=1e-3, rtol=0)
+    assert np.all(decoded.numpy() >= panda.lower - 1e-6) and np.all(decoded.numpy() <= panda.upper + 1e-6)
 
 
 def test_end_effector_frame_is_not_a_policy_node_set():

@@ -31,7 +31,7 @@ def test_two_process_training_saves_a_checkpoint_that_loads_and_acts(tmp_path):
     assert "effective batch size: 4" in log  # 2 processes x batch 2
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     policy = KADPPolicy.from_pretrained(checkpoint)
-    assert bool(policy.ik_mlp_fitted) and int(policy.ema_updates) == 4
+    assert bool(policy.model.ik_mlp_fitted) and int(policy.model.ema_updates) == 4
     assert json.loads((checkpoint / "train_config.json").read_text())["batch_size"] == 2  # per process
     state = torch.cat([torch.as_tensor(policy.robot.home, dtype=torch.float32), torch.tensor([0.08])])[None]
     chunk = policy.predict_action_chunk({"observation.state": state, "observation.pointcloud": torch.rand(1, 64, 3)})

@@ -82,7 +82,7 @@ def test_forward_returns_a_finite_scalar_loss_with_gradients(policy, panda):
     assert info["loss_x1000"] == pytest.approx(1000 * loss.item())
     assert 0.0 < info["node_error_mm"] <= info["node_error_mm_worst"]
     loss.backward()
-    for name in ("unet", "observation_encoder.point_encoder", "observation_encoder.state_encoder"):
+    for name in ("model.unet", "model.observation_encoder.point_encoder", "model.observation_encoder.state_encoder"):
         grads = [p.grad for n, p in policy.named_parameters() if n.startswith(name)]
         assert grads and all(g is not None and torch.isfinite(g).all() for g in grads), name
         assert any(g.abs().sum() > 0 for g in grads), name
@@ -116,14 +116,14 @@ def test_every_variant_trains(panda, overrides):
     loss, _ = policy.forward(training_batch(panda))
     assert torch.isfinite(loss), overrides
     loss.backward()
-    assert all(torch.isfinite(p.grad).all() for p in policy.unet.parameters() if p.grad is not None)
+    assert all(torch.isfinite(p.grad).all() for p in policy.model.unet.parameters() if p.grad is not None)
 
 
 @pytest.mark.parametrize(("action_space", "dim"), [("node", 8 * 3), ("joint", 7), ("ee", 9), ("erj", 10)])
 def test_state_and_action_follow_the_action_space(panda, action_space, dim):
     """Baselines differ only in the representation: its size sets the state and action width."""
     policy = make_policy(action_space=action_space)
-    assert policy.action_dim == dim + 1  # + gripper channel
+    assert policy.action_space.dim == dim and policy.action_space.name == action_space
     _, states, _ = policy._observation_inputs(observation(panda))
     assert states.shape == (BATCH, 2, dim + 1)
     if action_space != "node":
@@ -146,26 +146,27 @@ def test_weight_average_is_updated_by_lerobot_trains_hook_and_acts(panda):
     assert ema_decay(0) == 0.0 and 0.0 < ema_decay(10) < ema_decay(1000) <= 0.9999
     policy = make_policy(ema_update_every=1)
     names = {name for name, p in policy.named_parameters() if any(p is q for q in policy.get_optim_params())}
-    assert names and not any(name.startswith("ema_") for name in names)
+    assert names and not any(name.startswith("model.ema_") for name in names)
+    assert any(name.startswith("model.ema_") for name, _ in policy.named_parameters())
     obs = observation(panda)
     noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(0))
     policy.eval()
     before = policy.predict_action_chunk(dict(obs), noise=noise)  # no update yet: the live weights act
-    start = next(policy.ema_unet.parameters()).detach().clone()
+    start = next(policy.model.ema_unet.parameters()).detach().clone()
     with torch.no_grad():
-        for parameter in policy.unet.parameters():
+        for parameter in policy.model.unet.parameters():
             parameter.add_(0.01)
     policy.update()  # first update: decay 1 - 2 ** -0.75, the average moves most of the way
     decay = ema_decay(1)
-    live, averaged = next(policy.unet.parameters()), next(policy.ema_unet.parameters())
+    live, averaged = next(policy.model.unet.parameters()), next(policy.model.ema_unet.parameters())
     torch.testing.assert_close(averaged, decay * start + (1 - decay) * live)
     after_update = policy.predict_action_chunk(dict(obs), noise=noise)
     with torch.no_grad():
-        for parameter in policy.unet.parameters():
+        for parameter in policy.model.unet.parameters():
             parameter.add_(1.0)  # later live changes do not act until the next update
     torch.testing.assert_close(policy.predict_action_chunk(dict(obs), noise=noise), after_update, rtol=0, atol=0)
     assert not torch.equal(before, after_update) and 0 < decay < 1
-    assert int(policy.ema_updates) == 1
+    assert int(policy.model.ema_updates) == 1
 
 
 def test_weight_average_folded_every_few_steps_spans_the_steps_in_between(panda):
@@ -180,20 +181,20 @@ def test_weight_average_folded_every_few_steps_spans_the_steps_in_between(panda)
     obs = observation(panda)
     noise = torch.randn(policy.noise_shape(BATCH), generator=torch.Generator().manual_seed(1))
     policy.eval()
-    start = [p.detach().clone() for p in policy.ema_unet.parameters()]
+    start = [p.detach().clone() for p in policy.model.ema_unet.parameters()]
     with torch.no_grad():
-        for network in (policy.unet, reference.unet):
+        for network in (policy.model.unet, reference.model.unet):
             for parameter in network.parameters():
                 parameter.add_(0.01)
     for _ in range(1, every):
         policy.update()
         reference.update()
-        assert all(torch.equal(a, b) for a, b in zip(policy.ema_unet.parameters(), start))
+        assert all(torch.equal(a, b) for a, b in zip(policy.model.ema_unet.parameters(), start))
     live_acts = policy.predict_action_chunk(dict(obs), noise=noise)  # nothing folded yet: the live weights act
     policy.update()
     reference.update()
-    assert int(policy.ema_updates) == every
-    for averaged, per_step in zip(policy.ema_unet.parameters(), reference.ema_unet.parameters()):
+    assert int(policy.model.ema_updates) == every
+    for averaged, per_step in zip(policy.model.ema_unet.parameters(), reference.model.ema_unet.parameters()):
         torch.testing.assert_close(averaged, per_step, rtol=1e-5, atol=1e-6)
     assert not torch.equal(live_acts, policy.predict_action_chunk(dict(obs), noise=noise))
     assert window_decay(7, 3) == pytest.approx(ema_decay(5) * ema_decay(6) * ema_decay(7))
@@ -320,18 +321,18 @@ def test_save_and_load_give_identical_actions(policy, panda, tmp_path):
 
 def test_ik_mlp_forward_map_is_fitted_once_and_stored(panda, tmp_path):
     policy = make_policy(forward_map="mlp", ik_mlp_steps=5, ik_mlp_hidden_dim=16, ik_mlp_batch_size=32)
-    assert not bool(policy.ik_mlp_fitted)
-    assert not any(p is q for p in policy.get_optim_params() for q in policy.ik_mlp.parameters())
+    assert not bool(policy.model.ik_mlp_fitted)
+    assert not any(p is q for p in policy.get_optim_params() for q in policy.model.ik_mlp.parameters())
     loss, _ = policy.forward(training_batch(panda))
-    assert torch.isfinite(loss) and bool(policy.ik_mlp_fitted)
+    assert torch.isfinite(loss) and bool(policy.model.ik_mlp_fitted)
     policy.save_pretrained(tmp_path)
     loaded = KADPPolicy.from_pretrained(tmp_path)
-    assert bool(loaded.ik_mlp_fitted)
-    weights = {k: v.clone() for k, v in loaded.ik_mlp.state_dict().items()}
-    torch.testing.assert_close(weights, policy.ik_mlp.state_dict())
+    assert bool(loaded.model.ik_mlp_fitted)
+    weights = {k: v.clone() for k, v in loaded.model.ik_mlp.state_dict().items()}
+    torch.testing.assert_close(weights, policy.model.ik_mlp.state_dict())
     loaded.train()
     loaded.forward(training_batch(panda))  # must not refit
-    torch.testing.assert_close(loaded.ik_mlp.state_dict(), weights)
+    torch.testing.assert_close(loaded.model.ik_mlp.state_dict(), weights)
 
 
 # ---------------------------------------------------------------------------- validation
@@ -617,7 +618,7 @@ def test_traced_sampling_gives_the_eager_chunk_and_leaves_the_state_dict_alone(p
     first = traced.predict_action_chunk(observation(panda, seed=2), noise=noise)
     second = eager.predict_action_chunk(observation(panda, seed=2), noise=noise)
     torch.testing.assert_close(first, second, rtol=0, atol=1e-4)
-    assert traced._traced_networks and not eager._traced_networks
+    assert traced.model._traced_networks and not eager.model._traced_networks
     assert set(traced.state_dict()) == keys
 
 

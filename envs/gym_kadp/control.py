@@ -12,9 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lerobot_kadp.command_limits import safe_joint_chunk
-
-GRIPPER_CLOSE_THRESHOLD = 0.5
+from lerobot_kadp.command_limits import GRIPPER_CLOSE_THRESHOLD, safe_joint_chunk
 
 
 class JointTargetController:

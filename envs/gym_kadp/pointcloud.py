@@ -14,6 +14,8 @@ robot; the rest still covers everything in view.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import fpsample
 import mujoco
 import numpy as np
@@ -33,6 +35,10 @@ class RayCastPointCloud:
         object_point_share: share of ``num_points`` sampled from hits on ``object_geoms``
             (in [0, 1]); the others are sampled from all the other hits, at least one of
             them, so the rest of the scene never vanishes. 0 samples the whole view evenly.
+        excluded_geoms: geoms whose hits are dropped (e.g. a floor in a hit group).
+
+    A sensor whose cameras are not the model's (a model compiled by someone else)
+    overrides :meth:`camera_rays`, and :meth:`to_output_frame` for another frame.
     """
 
     def __init__(
@@ -46,14 +52,10 @@ class RayCastPointCloud:
         max_distance: float = 4.0,
         object_geoms: tuple[int, ...] = (),
         object_point_share: float = 0.0,
+        excluded_geoms: tuple[int, ...] = (),
     ) -> None:
-        if width < 1 or height < 1 or num_points < 1:
-            raise ValueError(f"width, height and num_points must be positive, got {width}, {height}, {num_points}")
-        if not 0.0 <= object_point_share <= 1.0:
-            raise ValueError(f"object_point_share must be in [0, 1], got {object_point_share}")
-        if object_point_share > 0 and not object_geoms:
-            raise ValueError("object_point_share > 0 needs the geoms of the manipulated objects (object_geoms)")
-        self._model = model
+        self._init_rays(model, width, height, num_points, geom_groups, max_distance, object_geoms,
+                        object_point_share, excluded_geoms)
         self._camera_ids = []
         for name in camera_names:
             camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
@@ -61,6 +63,21 @@ class RayCastPointCloud:
                 known = [model.camera(i).name for i in range(model.ncam)]
                 raise ValueError(f"Unknown camera {name!r}; the scene has {known}")
             self._camera_ids.append(camera_id)
+        self._local_directions = [self._pixel_directions(model.cam_fovy[i], width, height) for i in self._camera_ids]
+
+    def _init_rays(
+        self, model: mujoco.MjModel, width: int, height: int, num_points: int, geom_groups: tuple[int, ...],
+        max_distance: float, object_geoms: tuple[int, ...], object_point_share: float,
+        excluded_geoms: tuple[int, ...],
+    ) -> None:
+        """What every ray-cast sensor holds, whatever places its cameras."""
+        if width < 1 or height < 1 or num_points < 1:
+            raise ValueError(f"width, height and num_points must be positive, got {width}, {height}, {num_points}")
+        if not 0.0 <= object_point_share <= 1.0:
+            raise ValueError(f"object_point_share must be in [0, 1], got {object_point_share}")
+        if object_point_share > 0 and not object_geoms:
+            raise ValueError("object_point_share > 0 needs the geoms of the manipulated objects (object_geoms)")
+        self._model = model
         self.num_points = num_points
         self._rays = width * height
         self._max_distance = max_distance
@@ -68,8 +85,8 @@ class RayCastPointCloud:
         self._mask[list(geom_groups)] = 1
         self._object_geom = np.zeros(model.ngeom, dtype=bool)
         self._object_geom[list(object_geoms)] = True
+        self._excluded = np.array(excluded_geoms, dtype=np.int32)
         self.object_points = int(round(object_point_share * num_points))
-        self._local_directions = [self._pixel_directions(model.cam_fovy[i], width, height) for i in self._camera_ids]
         self._geom_id = np.zeros(self._rays, dtype=np.int32)
         self._distance = np.zeros(self._rays, dtype=np.float64)
 
@@ -83,24 +100,34 @@ class RayCastPointCloud:
         directions = np.stack([uu.ravel(), vv.ravel(), -np.ones(uu.size)], axis=1)
         return directions / np.linalg.norm(directions, axis=1, keepdims=True)
 
-    def hits(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """All ray hits ``(M, 3)`` in the world frame and the geom id each ray hit."""
-        points, geoms = [], []
+    def camera_rays(self, data: mujoco.MjData) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """(origin (3,), unit directions (rays, 3)) of each camera, in the world frame."""
         for camera_id, local in zip(self._camera_ids, self._local_directions):
-            origin = data.cam_xpos[camera_id].copy()
-            directions = local @ data.cam_xmat[camera_id].reshape(3, 3).T
+            yield data.cam_xpos[camera_id].copy(), local @ data.cam_xmat[camera_id].reshape(3, 3).T
+
+    def hits(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """All kept ray hits ``(M, 3)`` in the world frame and the geom id each ray hit."""
+        points, geoms = [], []
+        for origin, directions in self.camera_rays(data):
             mujoco.mj_multiRay(
                 self._model, data, origin, directions.ravel(), self._mask, 1, -1,
                 self._geom_id, self._distance, None, self._rays, self._max_distance,
             )
             hit = self._distance >= 0
+            if len(self._excluded):
+                hit &= ~np.isin(self._geom_id, self._excluded)
             points.append(origin + directions[hit] * self._distance[hit, None])
             geoms.append(self._geom_id[hit].copy())
         return np.concatenate(points), np.concatenate(geoms)
 
+    def to_output_frame(self, points: np.ndarray) -> np.ndarray:
+        """World points ``(M, 3)`` in the frame the cloud is returned in (the world, here)."""
+        return points
+
     def __call__(self, data: mujoco.MjData) -> np.ndarray:
         """``(num_points, 3)`` float32 point cloud; zeros if no camera sees anything."""
         points, geoms = self.hits(data)
+        points = self.to_output_frame(points)
         if self.object_points == 0:
             return downsample(points, self.num_points)
         on_object = self._object_geom[geoms]

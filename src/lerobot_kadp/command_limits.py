@@ -17,6 +17,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+GRIPPER_CLOSE_THRESHOLD = 0.5
+"""A gripper command closes the gripper at or above this value (policy, safety step and env alike)."""
+
 
 def limit_step(target: Tensor, reference: Tensor, max_step: Tensor) -> Tensor:
     """``target`` moved at most ``max_step`` (per joint) away from ``reference``."""
@@ -58,7 +61,7 @@ def safe_joint_chunk(
     return torch.stack(steps, dim=1)
 
 
-def binary_gripper(command: Tensor, threshold: float = 0.5) -> Tensor:
+def binary_gripper(command: Tensor, threshold: float = GRIPPER_CLOSE_THRESHOLD) -> Tensor:
     """Gripper commands (B, T, 1) as 1.0 (close) at or above ``threshold``, else 0.0.
 
     A non-finite command keeps the step before; in the first step it opens (0.0), the

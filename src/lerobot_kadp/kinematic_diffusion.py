@@ -32,6 +32,15 @@ Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """(noisy normalised nodes (B, T, N, 3), timesteps (B,)) -> predicted A_0, same shape."""
 
 
+def make_schedulers(num_train_timesteps: int, beta_schedule: str) -> tuple[DDPMScheduler, DDIMScheduler]:
+    """(training, sampling) schedulers of every action space: DDPM noise, DDIM steps, and the
+    network predicting the clean sample (DP3, Eq. 8)."""
+    common = dict(
+        num_train_timesteps=num_train_timesteps, beta_schedule=beta_schedule, clip_sample=False, prediction_type="sample",
+    )
+    return DDPMScheduler(**common), DDIMScheduler(**common)
+
+
 @dataclass
 class SampleResult:
     """Output of :meth:`KinematicDiffusion.sample`.
@@ -76,12 +85,7 @@ class KinematicDiffusion:
         self.workspace = workspace
         self.joints = JointNormalizer(robot.lower, robot.upper)
         self.constrained = constrained
-        common = dict(
-            num_train_timesteps=num_train_timesteps, beta_schedule=beta_schedule,
-            clip_sample=False, prediction_type="sample",
-        )
-        self.train_scheduler = DDPMScheduler(**common)
-        self.sample_scheduler = DDIMScheduler(**common)
+        self.train_scheduler, self.sample_scheduler = make_schedulers(num_train_timesteps, beta_schedule)
         self.num_inference_steps = num_inference_steps
         self.intermediate_ik_iterations = intermediate_ik_iterations
 

@@ -21,7 +21,7 @@ and rebuilt by ``lerobot-eval`` from it.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import torch
@@ -40,15 +40,15 @@ from lerobot.lerobot_types import EnvTransition
 from lerobot.utils.constants import OBS_STATE
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
-from lerobot_kadp.arm_features import (
+from lerobot_kadp.command_limits import GRIPPER_CLOSE_THRESHOLD, binary_gripper, safe_joint_chunk
+from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.feature_conversion import (
     ACTION_FEATURES_KEY,
     ARM_FEATURES_KEY,
     CLOUD_FEATURES_KEY,
-    ArmFeatureEncoder,
-    ArmFeatureSettings,
+    FeatureConverter,
+    FeatureSettings,
 )
-from lerobot_kadp.command_limits import binary_gripper, safe_joint_chunk
-from lerobot_kadp.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.joint_convention_processor import (
     KADPJointCommandConventionProcessorStep,
     KADPJointConventionProcessorStep,
@@ -88,62 +88,52 @@ class PointCloudBatchProcessorStep(ObservationProcessorStep):
 
 
 @ProcessorStepRegistry.register(ARM_FEATURES_STEP_NAME)
-@dataclass
 class KADPArmFeaturesProcessorStep(ProcessorStep):
     """Joint-space batches -> the features KADP's networks read, by batched FK.
 
-    Adds ``observation.arm_features`` (the arm in the action space's representation, nodes
-    = FK(joints) for KADP, then the gripper opening scaled to [-1, 1]) and
+    Adds ``observation.arm_features`` (the arm in the action space's features, nodes =
+    FK(joints) for KADP, then the gripper opening scaled to [-1, 1]) and
     ``observation.pointcloud_features`` (the cloud thinned to ``encoder_points`` and in the
     ONE workspace map shared with the nodes); with an action chunk (training) it adds the
     targets ``action_arm_features`` (the action's features, then the +-1 gripper channel).
     The raw joints stay: the IK warm start and the constrained forward process use them.
-    Every field is the KADPConfig field of the same name, so the step is saved with the
-    checkpoint and rebuilt exactly.
+    Its settings are :class:`~lerobot_kadp.feature_conversion.FeatureSettings`, saved with
+    the checkpoint and rebuilt exactly; a checkpoint saved before a setting existed gets
+    that setting's default.
     """
 
-    robot: str = "panda"
-    nodes: str = "node8"
-    action_space: str = "node"
-    redundant_joint: int = 1
-    workspace_low: list[float] = field(default_factory=lambda: [-0.4, -0.8, -0.1])
-    workspace_high: list[float] = field(default_factory=lambda: [1.1, 0.8, 1.3])
-    gripper_max_opening: float = 0.08
-    encoder_points: int = 0
-
-    def __post_init__(self) -> None:
-        self._encoder = ArmFeatureEncoder(ArmFeatureSettings(**{
-            **self.get_config(), "workspace_low": tuple(self.workspace_low), "workspace_high": tuple(self.workspace_high),
-        }))
+    def __init__(self, **settings: Any) -> None:
+        unknown = sorted(set(settings) - {f.name for f in fields(FeatureSettings)})
+        if unknown:
+            raise ValueError(
+                f"{ARM_FEATURES_STEP_NAME} got unknown settings {unknown}; "
+                f"known: {[f.name for f in fields(FeatureSettings)]}"
+            )
+        self.settings = FeatureSettings(**settings)
+        self._converter = FeatureConverter(self.settings)
 
     @classmethod
     def from_config(cls, config: KADPConfig) -> KADPArmFeaturesProcessorStep:
-        settings = asdict(ArmFeatureSettings.from_config(config))
-        return cls(**{name: settings[name] for name in cls.__dataclass_fields__})
+        return cls(**asdict(FeatureSettings.from_config(config)))
 
     def __call__(self, transition: EnvTransition) -> EnvTransition:
         transition = dict(transition)
         observation = transition.get(TransitionKey.OBSERVATION)
         if isinstance(observation, dict) and OBS_STATE in observation and POINTCLOUD_KEY in observation:
             observation = dict(observation)
-            observation[ARM_FEATURES_KEY], observation[CLOUD_FEATURES_KEY] = self._encoder.observation_features(
+            observation[ARM_FEATURES_KEY], observation[CLOUD_FEATURES_KEY] = self._converter.observation_features(
                 observation[OBS_STATE], observation[POINTCLOUD_KEY]
             )
             transition[TransitionKey.OBSERVATION] = observation
         action = transition.get(TransitionKey.ACTION)
         if isinstance(action, torch.Tensor) and action.ndim == 3:  # a training chunk (B, H, J + 1)
             complementary = dict(transition.get(TransitionKey.COMPLEMENTARY_DATA) or {})
-            complementary[ACTION_FEATURES_KEY] = self._encoder.action_features(action)
+            complementary[ACTION_FEATURES_KEY] = self._converter.action_features(action)
             transition[TransitionKey.COMPLEMENTARY_DATA] = complementary
         return transition
 
     def get_config(self) -> dict[str, Any]:
-        return {
-            "robot": self.robot, "nodes": self.nodes, "action_space": self.action_space,
-            "redundant_joint": int(self.redundant_joint), "workspace_low": list(self.workspace_low),
-            "workspace_high": list(self.workspace_high), "gripper_max_opening": float(self.gripper_max_opening),
-            "encoder_points": int(self.encoder_points),
-        }
+        return self.settings.as_json()
 
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
@@ -180,7 +170,7 @@ class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
     upper: list[float] = field(default_factory=list)
     home: list[float] = field(default_factory=list)
     max_step: list[float] = field(default_factory=list)
-    gripper_threshold: float = 0.5
+    gripper_threshold: float = GRIPPER_CLOSE_THRESHOLD
 
     def __post_init__(self) -> None:
         if not (len(self.lower) == len(self.upper) == len(self.home)) or not self.lower:

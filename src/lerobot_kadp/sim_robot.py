@@ -37,6 +37,7 @@ import numpy as np
 from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
+from lerobot_kadp.command_limits import GRIPPER_CLOSE_THRESHOLD
 from lerobot_kadp.config_sim_robot import (
     GRIPPER_ACTION_KEY,
     GRIPPER_STATE_KEY,
@@ -57,7 +58,7 @@ through which the ``kadp_expert`` teleoperator finds the env it plans on (LeRobo
 teleoperator nothing of the robot it drives)."""
 
 IMAGE_PREFIX = "observation.images."
-GRIPPER_CLOSE_THRESHOLD = 0.5  # gym_kadp.control's: closed at or above
+
 DEFAULT_CROP_LOW = (-0.3, -0.9, 0.002)
 DEFAULT_CROP_HIGH = (1.2, 0.9, 1.5)
 """Base-frame box (metres) the depth cloud is cropped to: the table top and the space

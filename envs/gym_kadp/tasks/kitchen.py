@@ -48,7 +48,7 @@ from gym_kadp.interface import (
     assemble_observation,
     observation_space,
 )
-from gym_kadp.pointcloud import RayCastPointCloud, downsample
+from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import VIDEO_CAMERA, CameraSpec, look_at_quat
 from lerobot_kadp.kinematics.registry import get_description
 
@@ -76,8 +76,8 @@ KITCHEN_CAMERAS: tuple[CameraSpec, ...] = (
 ``overview`` that videos use is the front view, which shows the arm and every door."""
 
 
-class PosedRayCastPointCloud:
-    """A point-cloud sensor for cameras given as poses instead of named model cameras.
+class PosedRayCastPointCloud(RayCastPointCloud):
+    """The shared ray-cast sensor, for cameras given as poses instead of named model cameras.
 
     FrankaKitchen compiles its own model, so our cameras cannot be added to it; rays are
     cast from the given poses with :class:`RayCastPointCloud`'s pixel rays and sampling,
@@ -107,49 +107,29 @@ class PosedRayCastPointCloud:
         excluded_geoms: tuple[int, ...] = (),
         max_distance: float = 4.0,
     ) -> None:
-        if width < 1 or height < 1 or num_points < 1:
-            raise ValueError(f"width, height and num_points must be positive, got {width}, {height}, {num_points}")
-        self._model = model
+        self._init_rays(model, width, height, num_points, geom_groups, max_distance, (), 0.0, excluded_geoms)
         self.base_position = np.asarray(base_position, dtype=np.float64)
         self.base_rotation = np.asarray(base_rotation, dtype=np.float64)
-        self.num_points = num_points
-        self._rays = width * height
-        self._max_distance = max_distance
-        self._mask = np.zeros(6, dtype=np.uint8)
-        self._mask[list(geom_groups)] = 1
-        self._excluded = np.array(excluded_geoms, dtype=np.int32)
         self._origins, self._directions = [], []
         for camera in cameras:
             rotation = np.zeros(9)
             mujoco.mju_quat2Mat(rotation, look_at_quat(np.array(camera.position), np.array(camera.look_at)))
-            local = RayCastPointCloud._pixel_directions(camera.fovy_degrees, width, height)
+            local = self._pixel_directions(camera.fovy_degrees, width, height)
             world_rotation = self.base_rotation @ rotation.reshape(3, 3)
             self._origins.append(self.base_position + self.base_rotation @ np.asarray(camera.position))
             self._directions.append(local @ world_rotation.T)
-        self._geom_id = np.zeros(self._rays, dtype=np.int32)
-        self._distance = np.zeros(self._rays, dtype=np.float64)
 
-    def hits(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """All kept ray hits ``(M, 3)`` in the world frame and the geom id each ray hit."""
-        points, geoms = [], []
-        for origin, directions in zip(self._origins, self._directions):
-            mujoco.mj_multiRay(
-                self._model, data, origin, directions.ravel(), self._mask, 1, -1,
-                self._geom_id, self._distance, None, self._rays, self._max_distance,
-            )
-            hit = (self._distance >= 0) & ~np.isin(self._geom_id, self._excluded)
-            points.append(origin + directions[hit] * self._distance[hit, None])
-            geoms.append(self._geom_id[hit].copy())
-        return np.concatenate(points), np.concatenate(geoms)
+    def camera_rays(self, data: mujoco.MjData):
+        """The fixed poses' rays (the kitchen's cameras do not move)."""
+        return zip(self._origins, self._directions)
+
+    def to_output_frame(self, points: np.ndarray) -> np.ndarray:
+        """World points ``(M, 3)`` in the robot's base frame."""
+        return self.to_base(points)
 
     def to_base(self, points: np.ndarray) -> np.ndarray:
         """World points ``(M, 3)`` in the robot's base frame."""
         return (points - self.base_position) @ self.base_rotation
-
-    def __call__(self, data: mujoco.MjData) -> np.ndarray:
-        """``(num_points, 3)`` float32 cloud in the base frame; zeros if nothing is seen."""
-        points, _ = self.hits(data)
-        return downsample(self.to_base(points), self.num_points)
 
 
 class KitchenTaskEnv(DescribedTask, gym.Env):
