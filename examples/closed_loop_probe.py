@@ -8,6 +8,10 @@ them and run on the given seeds; per episode the probe prints
   where the task's object is (PutCubeInCabinet: the cube at reset; OpenDoor: the handle);
 * OpenDoor only: the largest hinge angle and the steps during which both fingers touched
   the handle, so a grasp that slips mid-swing shows;
+* the kitchen tasks: the handle's distance from the gripper site at the grasp (the expert
+  holds it 30 mm in front of the bar), the largest value the door's joint reached and when,
+  the steps the robot touched the kitchen beyond the door, and the steps joint 6 sat on
+  FrankaKitchen's bound, so a grasp that misses the bar shows apart from a pull that stalls;
 * PutCubeInCabinet only: the phase an episode got to (``missed``: the cube never left the
   table; ``lifted``: carried but never inside the cabinet's opening; ``inside``: inside but not
   placed in the back half), the highest the cube rose and where it ended;
@@ -30,6 +34,9 @@ import numpy as np
 import torch
 
 FINGERS = ("panda0_leftfinger", "panda0_rightfinger")
+KITCHEN_TASKS = {"KitchenMicrowave-v0": "microhandle_site", "KitchenHingeCabinet-v0": "hinge_site2",
+                 "KitchenSlideCabinet-v0": "slide_site"}
+"""The kitchen tasks and the handle site their expert grasps."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -72,7 +79,7 @@ def cabinet_phase(task, success: bool, highest: float, deepest: float) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", help="a pretrained_model folder")
-    parser.add_argument("--task", choices=["PutCubeInCabinet-v0", "OpenDoor-v0"], required=True)
+    parser.add_argument("--task", choices=["PutCubeInCabinet-v0", "OpenDoor-v0", *KITCHEN_TASKS], required=True)
     parser.add_argument("--seeds", default="1000-1009")
     parser.add_argument("--num-points", type=int, default=256)
     parser.add_argument("--finger-stiffness", type=float, default=None)
@@ -91,19 +98,25 @@ def main() -> None:
         task.set_finger_stiffness(args.finger_stiffness)
     site = task.model.site("end_effector").id
     door = args.task == "OpenDoor-v0"
+    kitchen = args.task in KITCHEN_TASKS
     rows = []
     for seed in parse_seeds(args.seeds):
         observation, _ = env.reset(seed=seed)
         policy.reset()
-        target = task.cube_position.copy() if not door else None
+        target = task.cube_position.copy() if not (door or kitchen) else None
         row = {"seed": seed, "success": False}
+        door_max, door_max_step, bound_steps = -np.inf, 0, 0
         held_steps, largest = [], 0.0
         highest, deepest = 0.0, -np.inf
         for step in range(task.max_episode_steps):
             batch = {k: (v[None] if isinstance(v, np.ndarray) else v) for k, v in observation.items()}
             with torch.no_grad():
                 action = post(policy.select_action(pre(env_pre(preprocess_observation(batch))))).numpy()[0]
-            if "grasp_step" not in row and action[-1] > 0.5 and step > 3:
+            if kitchen and "grasp_step" not in row and action[-1] > 0.5 and step > 3:
+                handle = task.data.site_xpos[task.model.site(KITCHEN_TASKS[args.task]).id]
+                row.update(grasp_step=step,
+                           handle_distance_mm=round(float(np.linalg.norm(task.data.site_xpos[site] - handle)) * 1000))
+            elif "grasp_step" not in row and action[-1] > 0.5 and step > 3:
                 grasp = task.data.site_xpos[site].copy()
                 target = task.handle_position.copy() if door else target
                 row.update(grasp_step=step, site_mm=np.round(grasp * 1000).tolist(),
@@ -111,7 +124,12 @@ def main() -> None:
                 if not door:
                     row["cube_mm"] = np.round(target * 1000).tolist()
             observation, _, terminated, truncated, info = env.step(action)
-            if not door:
+            if kitchen:
+                value = float(np.abs(task.task_state).max())
+                if value > door_max:
+                    door_max, door_max_step = value, step
+                bound_steps += int(task.joint_positions[5] <= task.joint_lower[5] + 1e-3)
+            elif not door:
                 cube_now = task.cube_position
                 highest, deepest = max(highest, float(cube_now[2])), max(deepest, float(cube_now[0]))
             if door:
@@ -121,7 +139,10 @@ def main() -> None:
             if terminated or truncated:
                 row["success"] = bool(info["is_success"])
                 break
-        if not door:
+        if kitchen:
+            row.update(door_max=round(door_max, 3), door_max_step=door_max_step, steps=step + 1,
+                       robot_scene_contact_steps=int(info["robot_scene_contact_steps"]), joint6_on_bound_steps=bound_steps)
+        elif not door:
             row.update(phase=cabinet_phase(task, row["success"], highest, deepest),
                        cube_max_height_mm=round(highest * 1000), cube_end_mm=np.round(task.cube_position * 1000).tolist())
         if door:
@@ -130,7 +151,7 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     summary = {"episodes": len(rows), "successes": sum(r["success"] for r in rows)}
-    if not door:
+    if not door and not kitchen:
         phases = [r["phase"] for r in rows]
         summary["phases"] = {name: phases.count(name) for name in ("missed", "lifted", "inside", "placed")}
     grasped = [r for r in rows if "cube_mm" in r]

@@ -28,8 +28,8 @@ def test_node_set_sizes_and_joints(nodes, count):
 
 
 def test_unknown_robot_lists_known_ones():
-    # Other tests may register arms of their own; the two shipped ones are always listed.
-    with pytest.raises(ValueError, match=r"known robots: \[.*'panda', 'so101'.*\]"):
+    # Other tests may register arms of their own; the shipped ones are always listed.
+    with pytest.raises(ValueError, match=r"known robots: \[.*'panda', 'panda_kitchen', 'so101'.*\]"):
         load_robot("ur5")
 
 
