@@ -10,20 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import mujoco
 import numpy as np
+from gym_kadp.arm_env import CONTROL_PERIOD, ArmTaskEnv
 from gym_kadp.control import JointTargetController
-from gym_kadp.interface import (
-    DescribedTask,
-    EpisodeLog,
-    OBS_TYPES,
-    ContactMonitor,
-    LazyRenderer,
-    action_space,
-    assemble_observation,
-    observation_space,
-)
+from gym_kadp.interface import ContactMonitor, EpisodeLog, LazyRenderer, action_space, observation_space
 from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import (
     DEFAULT_CAMERAS,
@@ -36,13 +27,12 @@ from gym_kadp.scene import (
     build_scene,
 )
 
-CONTROL_PERIOD = 0.1
 GRIPPER_OPEN = 0.04
 GRIPPER_CLOSED = 0.0
 HAND_BODIES = ("panda0_link7", "panda0_leftfinger", "panda0_rightfinger")
 
 
-class PandaTaskEnv(DescribedTask, gym.Env):
+class PandaTaskEnv(ArmTaskEnv):
     """A whole-arm Panda task with point-cloud observations.
 
     Args:
@@ -63,9 +53,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
             contact counts; see :class:`~gym_kadp.interface.EpisodeLog`); None writes nothing.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_PERIOD))}
     task_description: str = ""
-    max_episode_steps: int = 100
 
     # The robot-specific parts, as data a task for another arm overrides (gym_kadp.so101_base).
     robot_name: str = "panda"
@@ -90,10 +78,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS,
         episode_log: str | None = None,
     ) -> None:
-        if obs_type not in OBS_TYPES:
-            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.check_modes(obs_type, render_mode)
         self.obs_type = obs_type
         self.render_mode = render_mode
         spec, self.robot_description = build_scene(tuple(cameras), robot=self.robot_name)
@@ -148,9 +133,6 @@ class PandaTaskEnv(DescribedTask, gym.Env):
     def _is_success(self) -> bool:
         raise NotImplementedError
 
-    manipulated_bodies: tuple[str, ...] = ()
-    """Bodies the robot is meant to touch; contacts with them are not scene contacts."""
-
     default_object_point_share: float = 0.0
     """Share of the cloud reserved for :attr:`manipulated_bodies` unless the caller sets one:
     non-zero where a small object would otherwise get a handful of points."""
@@ -194,20 +176,7 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         self.data.ctrl[self.finger_actuators] = finger_target
         mujoco.mj_step(self.model, self.data, nstep=self._substeps)
         self._steps += 1
-        success = bool(self._is_success())
-        info = self._info(success)
-        self.episode_log.step(info)
-        return self._observation(), 0.0 + success, success, False, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
-            return None
-        return self._render_camera(self.pixel_cameras[0])
-
-    def close(self) -> None:
-        """Frees the GL context; call it (LeRobot's CLIs do) or teardown prints EGL errors."""
-        self.episode_log.flush()
-        self._renderer.close()
+        return self._end_step(bool(self._is_success()))
 
     # ------------------------------------------------------------------ observation
     @property
@@ -224,32 +193,8 @@ class PandaTaskEnv(DescribedTask, gym.Env):
         """Distance between the fingers (metres): 0 closed, 0.08 fully open."""
         return float(np.sum(self.data.qpos[self.finger_qpos]))
 
-    def _observation(self) -> dict[str, Any]:
-        render = self._render_camera if self.obs_type == "pointcloud_pixels" else None
-        return assemble_observation(
-            self.joint_positions, self.gripper_opening, self.pointcloud_sensor(self.data), render, self.pixel_cameras
-        )
-
     def _render_camera(self, camera: str) -> np.ndarray:
         return self._renderer.frame(self.data, camera)
-
-    # ------------------------------------------------------------------ contacts
-    @property
-    def robot_geom(self) -> np.ndarray:
-        """Mask over geoms: True for the robot's."""
-        return self.contacts.robot_geom
-
-    @property
-    def arm_geom(self) -> np.ndarray:
-        """Mask over geoms: True for the robot's, except the hand's and fingers'."""
-        return self.contacts.arm_geom
-
-    def contact_counts(self) -> dict[str, int]:
-        """Contacts now between the arm (no hand) / the whole robot and the scene."""
-        return self.contacts.counts(self.data)
-
-    def _info(self, success: bool) -> dict[str, Any]:
-        return {"is_success": success, **self.contacts.info(self.data)}
 
     # ------------------------------------------------------------------ helpers for tasks
     def set_finger_stiffness(self, stiffness: float) -> None:

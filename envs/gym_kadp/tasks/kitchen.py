@@ -31,23 +31,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import OBS_ELEMENT_INDICES, KitchenEnv
 
-from gym_kadp.base import CONTROL_PERIOD, GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
+from gym_kadp.arm_env import CONTROL_PERIOD, ArmTaskEnv
+from gym_kadp.base import GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
 from gym_kadp.control import JointTargetController
-from gym_kadp.interface import (
-    DescribedTask,
-    EpisodeLog,
-    OBS_TYPES,
-    ContactMonitor,
-    LazyRenderer,
-    action_space,
-    assemble_observation,
-    observation_space,
-)
+from gym_kadp.interface import ContactMonitor, EpisodeLog, LazyRenderer, action_space, observation_space
 from gym_kadp.pointcloud import RayCastPointCloud
 from gym_kadp.scene import VIDEO_CAMERA, CameraSpec, look_at_quat
 from lerobot_kadp.kinematics.registry import get_description
@@ -132,7 +123,7 @@ class PosedRayCastPointCloud(RayCastPointCloud):
         return (points - self.base_position) @ self.base_rotation
 
 
-class KitchenTaskEnv(DescribedTask, gym.Env):
+class KitchenTaskEnv(ArmTaskEnv):
     """One FrankaKitchen task with gym_kadp's action and observation interface.
 
     Args:
@@ -151,12 +142,9 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
             start joints; 0 starts exactly from FrankaKitchen's initial state.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_PERIOD))}
     task_description: str = ""
     kitchen_task: str = ""
     """FrankaKitchen's name of the task (``tasks_to_complete``)."""
-    manipulated_bodies: tuple[str, ...] = ()
-    """Bodies the robot is meant to touch; contacts with them are not scene contacts."""
     max_episode_steps: int = 200
 
     def __init__(
@@ -173,10 +161,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         init_joint_noise: float = 0.05,
         episode_log: str | None = None,
     ) -> None:
-        if obs_type not in OBS_TYPES:
-            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.check_modes(obs_type, render_mode)
         if init_joint_noise < 0:
             raise ValueError(f"init_joint_noise must be >= 0, got {init_joint_noise}")
         self.obs_type = obs_type
@@ -246,8 +231,6 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         self.base_position = self.data.xpos[base].copy()
         self.base_rotation = self.data.xmat[base].reshape(3, 3).copy()
         self.contacts = ContactMonitor(model, ROBOT_BASE_BODY, HAND_BODIES, self.manipulated_bodies)
-        self.robot_geom = self.contacts.robot_geom
-        self.arm_geom = self.contacts.arm_geom
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -272,10 +255,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         target = np.concatenate([arm_target, np.full(NUM_FINGERS, finger_target)])
         _, _, _, _, kitchen_info = self.kitchen.step(self.velocity_action(target))
         self._steps += 1
-        success = self.kitchen_task in kitchen_info["episode_task_completions"]
-        info = self._info(success)
-        self.episode_log.step(info)
-        return self._observation(), float(success), success, False, info
+        return self._end_step(self.kitchen_task in kitchen_info["episode_task_completions"])
 
     def gravity_offset(self) -> np.ndarray:
         """How far past a joint target the actuators must aim to hold the arm there.
@@ -292,14 +272,8 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         velocity = (np.asarray(target, dtype=np.float64) - robot._last_robot_qpos) / robot.dt
         return np.clip((velocity - robot.act_mid) / robot.act_rng, -1.0, 1.0)
 
-    def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
-            return None
-        return self._render_camera(self.pixel_cameras[0])
-
     def close(self) -> None:
-        self.episode_log.flush()
-        self._renderer.close()
+        super().close()
         self.kitchen.close()
 
     # ------------------------------------------------------------------ state
@@ -332,13 +306,7 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         index = self.model.joint(joint).id
         return self.to_base(self.data.xanchor[index]), self.base_rotation.T @ self.data.xaxis[index]
 
-    # ------------------------------------------------------------------ observation
-    def _observation(self) -> dict[str, Any]:
-        render = self._render_camera if self.obs_type == "pointcloud_pixels" else None
-        return assemble_observation(
-            self.joint_positions, self.gripper_opening, self.pointcloud_sensor(self.data), render, self.pixel_cameras
-        )
-
+    # ------------------------------------------------------------------ frames
     def _render_camera(self, name: str) -> np.ndarray:
         """A frame from a free camera placed at one of our (base-frame) camera poses."""
         spec = self.cameras[name]
@@ -355,13 +323,9 @@ class KitchenTaskEnv(DescribedTask, gym.Env):
         self.model.vis.global_.fovy = spec.fovy_degrees  # free cameras use the model's fovy
         return self._renderer.frame(self.data, camera)
 
-    # ------------------------------------------------------------------ contacts
-    def contact_counts(self) -> dict[str, int]:
-        """Contacts now between the arm (no hand) / the whole robot and the kitchen."""
-        return self.contacts.counts(self.data)
-
-    def _info(self, success: bool) -> dict[str, Any]:
-        return {"is_success": bool(success), "task_state": self.task_state, **self.contacts.info(self.data)}
+    # ------------------------------------------------------------------ task state
+    def _task_info(self) -> dict[str, Any]:
+        return {"task_state": self.task_state}
 
     @property
     def task_state(self) -> np.ndarray:
