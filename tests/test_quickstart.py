@@ -88,3 +88,17 @@ def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     assert reevaluated["reused_training"] and reevaluated["episode_successes"] == result["episode_successes"]
     bad = run(script("kadp-experiment"), "run", "--output", str(out), "--tasks", "NoSuchTask-v0")
     assert bad.returncode == 2 and "unknown tasks" in bad.stderr
+
+
+def test_the_put_cube_recipe_trains_in_a_box_around_the_task_and_the_config_reads_it():
+    """The recipe's workspace flags are ones lerobot-train's KADP config parses into its box."""
+    import draccus
+
+    from lerobot_kadp.configuration_kadp import KADPConfig
+    from lerobot_kadp.recipes import RECIPES
+
+    flags = RECIPES["PutCubeInCabinet-v0"].policy_flags()
+    assert flags == ["--policy.workspace_low=[0.2,-0.35,-0.1]", "--policy.workspace_high=[0.9,0.35,0.6]"]
+    assert RECIPES["PushButtonElbow-v0"].policy_flags() == []  # the arm's whole reach
+    config = draccus.parse(KADPConfig, args=[flag.replace("--policy.", "--") for flag in flags])
+    assert config.workspace_low == (0.2, -0.35, -0.1) and config.workspace_high == (0.9, 0.35, 0.6)

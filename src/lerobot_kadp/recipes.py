@@ -26,6 +26,10 @@ class TaskRecipe:
             5 or 13 positions and evaluation uses its 25-position grid ``eval25``).
         object_point_share: the cloud's share on the manipulated objects, for recording,
             training and evaluation alike (None: the task's default).
+        workspace: (low, high) corners of the box whose one map normalises the point cloud
+            and the nodes alike (None: the arm's whole reach). A box around the task makes a
+            centimetre a larger part of the loss: PutCubeInCabinet's grasp lands 2.8 mm from
+            the cube's centre instead of 8-13 mm (``put_cube_in_cabinet_diagnosis.md``, 9).
     """
 
     episodes: int = 20
@@ -36,6 +40,14 @@ class TaskRecipe:
     eval_episodes: int = 50
     placement: str | None = None
     object_point_share: float | None = None
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+
+    def policy_flags(self) -> list[str]:
+        """lerobot-train / lerobot-eval policy flags the recipe sets beyond the defaults."""
+        if self.workspace is None:
+            return []
+        low, high = (",".join(f"{v:g}" for v in corner) for corner in self.workspace)
+        return [f"--policy.workspace_low=[{low}]", f"--policy.workspace_high=[{high}]"]
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -47,7 +59,7 @@ RECIPES: dict[str, TaskRecipe] = {
     "PickCube13-v0": TaskRecipe(episodes=13, placement="demo13", eval_episodes=25),
     "PushButtonElbow-v0": TaskRecipe(),
     "OpenDoor-v0": TaskRecipe(),
-    "PutCubeInCabinet-v0": TaskRecipe(steps=6000),
+    "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6))),
     "KitchenMicrowave-v0": TaskRecipe(),
     "KitchenHingeCabinet-v0": TaskRecipe(),
     "KitchenSlideCabinet-v0": TaskRecipe(),

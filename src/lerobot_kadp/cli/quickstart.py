@@ -198,9 +198,12 @@ def main(argv: list[str] | None = None) -> int:
 
     # The policy's arm follows the task's, as kadp-collect's dataset does (Panda: the default).
     robot = task_robot(task)
-    robot_flags = [] if robot == "panda" or any(f.startswith("--policy.robot") for f in args.policy_arg) else [
+    policy_flags = [] if robot == "panda" or any(f.startswith("--policy.robot") for f in args.policy_arg) else [
         f"--policy.robot={robot}"
     ]
+    # The recipe's workspace box, unless the caller names one.
+    if not any(f.startswith("--policy.workspace") for f in args.policy_arg):
+        policy_flags += recipe.policy_flags()
     variant = " ".join(args.policy_arg) or "defaults"
     env_flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
     if args.object_point_share is not None:
@@ -214,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         _run(
             [
                 str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
-                "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *robot_flags, *args.policy_arg,
+                "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *policy_flags, *args.policy_arg,
                 f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
                 f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0", f"--save_freq={args.steps}",
                 f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
@@ -241,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     videos = sorted(eval_dir.rglob("*.mp4"))
     result = {
         "task": args.task,
-        "policy_args": [*robot_flags, *args.policy_arg],
+        "policy_args": [*policy_flags, *args.policy_arg],
         "learning_rate": args.lr,
         "episodes": args.episodes,
         "steps": args.steps,
