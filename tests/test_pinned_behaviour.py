@@ -19,7 +19,8 @@ PINNED = Path(__file__).resolve().parent / "pinned"
 @pytest.mark.parametrize("name", sorted(VARIANTS))
 def test_a_pinned_checkpoint_gives_its_recorded_chunk_and_loss(name):
     reference = json.loads((PINNED / name / "reference.json").read_text())
-    policy = KADPPolicy.from_pretrained(PINNED / name)
+    # Saved before the networks moved under ``model.``: the old layout loads, every key accounted for.
+    policy = KADPPolicy.from_pretrained(PINNED / name, strict=True)
     policy.eval()
     assert policy.config.action_space == ("node" if name.startswith("node") else name)
     chunk = policy.predict_action_chunk(fixed_observation(policy), generator=torch.Generator().manual_seed(3))

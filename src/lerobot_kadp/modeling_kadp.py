@@ -103,7 +103,7 @@ class KADPPolicy(PreTrainedPolicy):
         names the file and what is wrong with it.
 
         Checkpoints saved before the networks moved into :class:`KADPModel` name their
-        weights without its ``model.`` prefix; they load unchanged. safetensors reports a
+        weights without its ``model.`` prefix; they load unchanged, strictly too. safetensors reports a
         truncated file as a bare ``invalid header length`` and a checkpoint of another
         configuration as a list of tensor names; neither says which file, nor what to do.
         """
@@ -111,7 +111,9 @@ class KADPPolicy(PreTrainedPolicy):
             state = load_file(model_file, device=resolve_safetensors_device(map_location))
             prefix = "model."
             if not any(key.startswith(prefix) for key in state):
-                state = {prefix + key: value for key, value in state.items()}
+                # The earlier layout: networks at the top level, and the workspace map's two
+                # buffers, which the config rebuilds (they are no module's state any more).
+                state = {prefix + key: value for key, value in state.items() if not key.startswith("workspace.")}
             missing, unexpected = model.load_state_dict(state, strict=strict)
         except Exception as error:  # safetensors raises its own error type, torch a RuntimeError
             raise ValueError(
