@@ -119,8 +119,9 @@ class PosedRayCastPointCloud(RayCastPointCloud):
         return self.to_base(points)
 
     def to_base(self, points: np.ndarray) -> np.ndarray:
-        """World points ``(M, 3)`` in the robot's base frame."""
-        return (points - self.base_position) @ self.base_rotation
+        """World points ``(..., 3)`` in the robot's base frame: the one conversion the env's
+        handle poses and the cloud share."""
+        return (np.asarray(points) - self.base_position) @ self.base_rotation
 
 
 class KitchenTaskEnv(ArmTaskEnv):
@@ -292,8 +293,8 @@ class KitchenTaskEnv(ArmTaskEnv):
         return float(np.sum(self.data.qpos[NUM_ARM_JOINTS : NUM_ARM_JOINTS + NUM_FINGERS]))
 
     def to_base(self, points: np.ndarray) -> np.ndarray:
-        """World points ``(..., 3)`` in the robot's base frame."""
-        return (np.asarray(points) - self.base_position) @ self.base_rotation
+        """World points ``(..., 3)`` in the robot's base frame (the sensor's conversion)."""
+        return self.pointcloud_sensor.to_base(points)
 
     def site_pose(self, site: str) -> tuple[np.ndarray, np.ndarray]:
         """A site's position and rotation matrix in the robot's base frame."""
