@@ -12,6 +12,9 @@ them and run on the given seeds; per episode the probe prints
   holds it 30 mm in front of the bar), the largest value the door's joint reached and when,
   the steps the robot touched the kitchen beyond the door, and the steps joint 6 sat on
   FrankaKitchen's bound, so a grasp that misses the bar shows apart from a pull that stalls;
+  and, to tell a grip that slips from a pull that goes astray, the steps both fingers touched
+  the door, the robot-kitchen contacts by body pair with the first step of each, and how far
+  the wrist (link 7) strayed from the expert's own wrist path on the same seed;
 * PutCubeInCabinet only: the phase an episode got to (``missed``: the cube never left the
   table; ``lifted``: carried but never inside the cabinet's opening; ``inside``: inside but not
   placed in the back half), the highest the cube rose and where it ended;
@@ -67,6 +70,53 @@ def load(checkpoint: str, task: str, num_points: int):
     return policy, pre, post, env_pre
 
 
+WRIST_BODY = "panda0_link7"
+
+
+def expert_wrist_path(env, task_name: str, seed: int) -> np.ndarray:
+    """The wrist positions (world, m) of the task's expert on ``seed``, step by step."""
+    from gym_kadp.experts.registry import make_expert
+
+    task = env.unwrapped
+    expert = make_expert(task_name)
+    observation, _ = env.reset(seed=seed)
+    expert.reset(task)
+    wrist = task.model.body(WRIST_BODY).id
+    path = []
+    for _ in range(task.max_episode_steps):
+        observation, _, terminated, truncated, _ = env.step(expert.act(observation))
+        path.append(task.data.xpos[wrist].copy())
+        if terminated or truncated:
+            break
+    return np.asarray(path)
+
+
+def robot_scene_contacts(task) -> set[tuple[str, str]]:
+    """(robot body, kitchen body) pairs in contact now, the manipulated door excepted."""
+    model, data, pairs = task.model, task.data, set()
+    for contact in data.contact[: data.ncon]:
+        g1, g2 = contact.geom1, contact.geom2
+        if task.robot_geom[g1] == task.robot_geom[g2]:
+            continue
+        robot, other = (g1, g2) if task.robot_geom[g1] else (g2, g1)
+        name = model.body(model.geom_bodyid[other]).name
+        if name not in task.manipulated_bodies:
+            pairs.add((model.body(model.geom_bodyid[robot]).name, name))
+    return pairs
+
+
+def door_held(task) -> bool:
+    """Both fingers touch the manipulated door (its handle is part of it)."""
+    model, data = task.model, task.data
+    touching = set()
+    door = {model.body(name).id for name in task.manipulated_bodies}
+    for contact in data.contact[: data.ncon]:
+        bodies = {int(model.geom_bodyid[contact.geom1]), int(model.geom_bodyid[contact.geom2])}
+        if bodies & door:
+            touching |= {model.body(b).name for b in bodies}
+    return all(finger in touching for finger in FINGERS)
+
+
 def cabinet_phase(task, success: bool, highest: float, deepest: float) -> str:
     """How far a PutCubeInCabinet episode got: missed / lifted / inside / placed."""
     if success:
@@ -101,8 +151,11 @@ def main() -> None:
     kitchen = args.task in KITCHEN_TASKS
     rows = []
     for seed in parse_seeds(args.seeds):
+        reference = expert_wrist_path(env, args.task, seed) if kitchen else None
         observation, _ = env.reset(seed=seed)
         policy.reset()
+        first_contact: dict[tuple[str, str], int] = {}
+        held, wrist_off = [], []
         target = task.cube_position.copy() if not (door or kitchen) else None
         row = {"seed": seed, "success": False}
         door_max, door_max_step, bound_steps = -np.inf, 0, 0
@@ -129,6 +182,12 @@ def main() -> None:
                 if value > door_max:
                     door_max, door_max_step = value, step
                 bound_steps += int(task.joint_positions[5] <= task.joint_lower[5] + 1e-3)
+                for pair in robot_scene_contacts(task):
+                    first_contact.setdefault(pair, step)
+                if door_held(task):
+                    held.append(step)
+                wrist = task.data.xpos[task.model.body(WRIST_BODY).id]
+                wrist_off.append(float(np.linalg.norm(reference - wrist, axis=1).min()))
             elif not door:
                 cube_now = task.cube_position
                 highest, deepest = max(highest, float(cube_now[2])), max(deepest, float(cube_now[0]))
@@ -141,7 +200,11 @@ def main() -> None:
                 break
         if kitchen:
             row.update(door_max=round(door_max, 3), door_max_step=door_max_step, steps=step + 1,
-                       robot_scene_contact_steps=int(info["robot_scene_contact_steps"]), joint6_on_bound_steps=bound_steps)
+                       robot_scene_contact_steps=int(info["robot_scene_contact_steps"]), joint6_on_bound_steps=bound_steps,
+                       door_held_steps=[held[0], held[-1], len(held)] if held else None,
+                       first_contacts={f"{a}-{b}": at for (a, b), at in sorted(first_contact.items(), key=lambda kv: kv[1])},
+                       wrist_off_expert_path_mm_max=round(1000 * max(wrist_off)),
+                       wrist_off_expert_path_mm_at_step=int(np.argmax(wrist_off)))
         elif not door:
             row.update(phase=cabinet_phase(task, row["success"], highest, deepest),
                        cube_max_height_mm=round(highest * 1000), cube_end_mm=np.round(task.cube_position * 1000).tolist())

@@ -10,7 +10,13 @@ mkdir -p "$grid/strips" "$dest/results" "$dest/strips"
 for result in "$grid"/results/*.json; do
   name="$(basename "$result" .json)"
   run="$grid/${name%%__*}/$name"
-  [ -f "$grid/strips/$name.png" ] || "$python" examples/video_strips.py "$run" "$grid/strips/$name.png" --frames 4 >/dev/null
+  [ -f "$grid/strips/$name.png" ] && continue
+  # A result imported from another folder has no run here to take frames from.
+  if [ -d "$run" ]; then
+    "$python" examples/video_strips.py "$run" "$grid/strips/$name.png" --frames 4 >/dev/null
+  else
+    echo "no run folder for $name: no strip"
+  fi
 done
 "$(dirname "$python")/kadp-experiment" report --output "$grid" >/dev/null
 cp "$grid"/results/*.json "$dest/results/"

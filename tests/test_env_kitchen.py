@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 
 import gym_kadp  # noqa: F401  (registers the tasks)
 from gym_kadp.experts.base import run_episode
 from gym_kadp.experts.kitchen import (
+    GraspCandidate,
     KitchenHingeCabinetExpert,
     KitchenMicrowaveExpert,
     KitchenSlideCabinetExpert,
+    minimum_jerk_fractions,
+    ramped_fractions,
 )
 from gym_kadp.tasks.kitchen import KitchenHingeCabinetEnv, KitchenMicrowaveEnv, KitchenSlideCabinetEnv
 
@@ -149,6 +153,80 @@ def test_hinged_door_experts_succeed(env_class, expert_class):
     assert record.success, f"{env_class.__name__}: door at {record.infos[-1]['task_state']}"
     assert len(record.actions) < 200
     assert record.infos[-1]["arm_scene_contact_steps"] == 0
+    env.close()
+
+
+def test_hinge_cabinet_expert_keeps_its_wrist_clear_of_the_left_door():
+    """Its executed episode keeps the asked clearance from the neighbouring door, which the
+    wrist of a grip turned 20 deg towards the hinge passes at 2.4 cm."""
+    env = KitchenHingeCabinetEnv(**SMALL)
+    expert = KitchenHingeCabinetExpert()
+    model, data = env.model, env.data
+    left_door = [g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name == "hingeleftdoor"
+                 and model.geom_contype[g] | model.geom_conaffinity[g]]
+    moving = [g for g in range(model.ngeom) if env.robot_geom[g] and model.body_weldid[model.geom_bodyid[g]]
+              and model.geom_contype[g] | model.geom_conaffinity[g]]
+    observation, _ = env.reset(seed=3)
+    expert.reset(env)
+    nearest, success = 1.0, False
+    for _ in range(200):
+        observation, _, terminated, truncated, info = env.step(expert.act(observation))
+        nearest = min(nearest, min(mujoco.mj_geomDistance(model, data, g, h, 0.1, None) for g in moving for h in left_door))
+        if terminated or truncated:
+            success = info["is_success"]
+            break
+    assert success
+    assert nearest >= expert.required_clearance - 2e-3  # the arm tracks its plan within ~2 mm
+    assert expert.opening_plan(env).clearance >= expert.required_clearance
+    env.close()
+
+
+def test_a_plan_with_clearance_beats_a_shorter_cramped_one():
+    path = np.zeros((3, 7))
+    roomy = GraspCandidate(np.eye(3), np.zeros(3), path + [[0.0], [0.2], [0.4]], 0.0, clearance=0.05,
+                           required_clearance=0.035)
+    cramped = GraspCandidate(np.eye(3), np.zeros(3), path, 0.0, clearance=0.02, required_clearance=0.035)
+    colliding = GraspCandidate(np.eye(3), np.zeros(3), path, 0.0, penetration=0.01, required_clearance=0.035)
+    assert min([cramped, colliding, roomy], key=GraspCandidate.key) is roomy
+    assert min([cramped, colliding], key=GraspCandidate.key) is cramped
+    # Without a clearance asked for, the shorter plan wins as before.
+    cramped.required_clearance = roomy.required_clearance = 0.0
+    assert min([roomy, cramped], key=GraspCandidate.key) is cramped
+
+
+def test_a_ramped_pull_is_on_its_way_where_a_minimum_jerk_one_still_looks_still():
+    steps = 40
+    ramped, smooth = ramped_fractions(steps, 4), minimum_jerk_fractions(steps)
+    assert ramped[-1] == pytest.approx(1.0) and np.all(np.diff(ramped) > 0)
+    tenth = steps // 10
+    assert smooth[tenth - 1] < 0.01 < 0.05 < ramped[tenth - 1]
+    average = 1.0 / steps
+    assert np.diff(ramped, prepend=0.0).max() <= 1.875 * average
+
+
+def test_hinge_cabinet_expert_pulls_right_after_it_closes():
+    """No stretch of standing still between the closed grip and the pull."""
+    env = KitchenHingeCabinetEnv(**SMALL)
+    expert = KitchenHingeCabinetExpert()
+    observation, _ = env.reset(seed=2)
+    expert.reset(env)
+    site = env.model.site("end_effector").id
+    closed_at, moves = None, []
+    for step in range(200):
+        action = expert.act(observation)
+        before = env.data.site_xpos[site].copy()
+        observation, _, terminated, truncated, _ = env.step(action)
+        if closed_at is None and action[-1] > 0.5:
+            closed_at = step
+        if closed_at is not None:
+            moves.append(np.linalg.norm(env.data.site_xpos[site] - before))
+        if terminated or truncated:
+            break
+    still = np.asarray(moves) < 1e-3
+    # The gripper still for the closing and the short hold, then moving every step.
+    assert closed_at is not None and still[: expert.closed_hold_steps].all()
+    first_move = int(np.argmin(still))
+    assert first_move <= expert.closed_hold_steps + 1 and not still[first_move:first_move + 20].any()
     env.close()
 
 

@@ -15,7 +15,10 @@ beside the door rather than into it, with the arm held in the grasp's posture.
 Every candidate grasp (roll, pitch, yaw offset, arm posture) is planned through the
 whole opening path and checked against the kitchen's own collision geometry (the door
 set to where the plan has moved it); the one that stays reachable and collision-free
-with the least joint travel is executed. The kitchen's scene is fixed and each seed only
+with the least joint travel is executed. An expert may also ask for clearance: a plan
+that keeps ``required_clearance`` from every part of the kitchen but the door it opens
+then wins over one that only just misses it, so that a policy imitating it has room to
+err (the hinged cabinet's left door stands 2.4 cm from the wrist of its tightest plan). The kitchen's scene is fixed and each seed only
 perturbs the arm's start, so everything from the pre-grasp on is planned once per scene
 from FrankaKitchen's nominal start and cached; an episode only adds the joint move from
 its own start to the pre-grasp.
@@ -32,6 +35,7 @@ import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
 from gym_kadp.experts.planner import DEFAULT_ORIENTATION_COST, ArmPlanner
+from gym_kadp.interface import subtree_bodies
 
 # The end_effector site sits about 3 cm short of the finger pads' centre along the
 # gripper's axis: holding it this far in front of the bar centres the pads on it.
@@ -44,6 +48,9 @@ CLOSED_FINGER = 0.021
 """Finger joint (m) closed on a handle bar (bars are ~2 cm in radius)."""
 ALLOWED_PENETRATION = 3e-3
 """Deepest robot-scene penetration (m) a candidate may have anywhere along its plan."""
+CLEARANCE_HORIZON = 0.1
+"""Distances (m) beyond this count as this far. MuJoCo 3's ``mj_geomDistance`` returns 0 for
+some mesh-box pairs 20 cm or more apart; up to 10 cm it agrees with the meshes' vertices."""
 
 
 class KitchenArmPlanner(ArmPlanner):
@@ -75,15 +82,38 @@ class SceneCollisionChecker:
         bar_position = env.data.site_xpos[self.model.site(bar_site).id]
         solid = [g for g in range(self.model.ngeom) if self.model.geom_contype[g] | self.model.geom_conaffinity[g]]
         self.bar_geom = min(solid, key=lambda g: np.linalg.norm(env.data.geom_xpos[g] - bar_position))
+        door = subtree_bodies(self.model, int(self.model.jnt_bodyid[self.model.joint(joint).id]))
+        # The robot's base is welded to the kitchen (and rests on its mount): only moving links count.
+        self.robot_geoms = np.array([g for g in solid if env.robot_geom[g] and self.model.body_weldid[self.model.geom_bodyid[g]]])
+        self.scene_geoms = np.array([g for g in solid if not env.robot_geom[g] and self.model.geom_bodyid[g] not in door])
 
-    def penetration(self, q: np.ndarray, joint_value: float, finger: float) -> float:
-        """Deepest penetration (m) with the arm at ``q``, the door at ``joint_value``."""
-        model, data, env = self.model, self.data, self.env
+    def _pose(self, q: np.ndarray, joint_value: float, finger: float) -> None:
+        data = self.data
         data.qpos[:] = self.qpos
         data.qpos[:7] = q
         data.qpos[7:9] = finger
         data.qpos[self.joint_address] = joint_value
-        mujoco.mj_kinematics(model, data)
+        mujoco.mj_kinematics(self.model, data)
+
+    def clearance(self, q: np.ndarray, joint_value: float, finger: float) -> float:
+        """Smallest distance (m, at most :data:`CLEARANCE_HORIZON`) from the robot to the
+        kitchen with the arm at ``q``, the door at ``joint_value``; the door being opened
+        (handle included) does not count, since the gripper holds it."""
+        model, data = self.model, self.data
+        self._pose(q, joint_value, finger)
+        robot, scene = self.robot_geoms, self.scene_geoms
+        gap = (np.linalg.norm(data.geom_xpos[robot][:, None] - data.geom_xpos[scene][None], axis=-1)
+               - model.geom_rbound[robot][:, None] - model.geom_rbound[scene][None])
+        nearest = CLEARANCE_HORIZON
+        for i, j in zip(*np.nonzero(gap < nearest)):
+            distance = mujoco.mj_geomDistance(model, data, int(robot[i]), int(scene[j]), CLEARANCE_HORIZON, None)
+            nearest = min(nearest, distance)
+        return float(nearest)
+
+    def penetration(self, q: np.ndarray, joint_value: float, finger: float) -> float:
+        """Deepest penetration (m) with the arm at ``q``, the door at ``joint_value``."""
+        model, data, env = self.model, self.data, self.env
+        self._pose(q, joint_value, finger)
         mujoco.mj_collision(model, data)
         holding = finger < OPEN_FINGER
         worst = 0.0
@@ -148,20 +178,26 @@ class GraspCandidate:
     worst_error: float
     approach: np.ndarray | None = None
     penetration: float = 0.0
+    clearance: float = CLEARANCE_HORIZON
+    required_clearance: float = 0.0
 
     @property
     def travel(self) -> float:
         """Total joint motion along the path (rad): less means no arm swing through null space."""
         return float(np.abs(np.diff(self.path, axis=0)).sum())
 
-    def key(self) -> tuple[bool, bool, float]:
-        """Reaching the whole path first, then without collision; then the smaller miss,
-        the shallower penetration, or the less joint travel."""
+    def key(self) -> tuple[bool, bool, bool, float]:
+        """Reaching the whole path first, then without collision, then with the clearance
+        asked for; then the smaller miss, the shallower penetration, the larger clearance
+        or the less joint travel."""
         missed = self.worst_error > REACHED
         colliding = self.penetration > ALLOWED_PENETRATION
         if missed:
-            return True, colliding, self.worst_error
-        return False, colliding, self.penetration if colliding else self.travel
+            return True, colliding, True, self.worst_error
+        if colliding:
+            return False, True, True, self.penetration
+        cramped = self.clearance < self.required_clearance
+        return False, False, cramped, -self.clearance if cramped else self.travel
 
 
 class KitchenExpert(ScriptedExpert):
@@ -181,6 +217,13 @@ class KitchenExpert(ScriptedExpert):
     yaw_offsets: tuple[float, ...] = (0.0,)
     orientation_cost: tuple[float, float, float] | None = None
     """Per-axis orientation cost along the opening path (None: the planner's default)."""
+    required_clearance: float = 0.0
+    """Distance (m) a plan should keep from the kitchen, the opened door aside (0: none asked)."""
+    closed_hold_steps: int = 6
+    """Control steps the arm waits with the gripper closed on the bar before it pulls."""
+    pull_ramp_steps: int | None = None
+    """If set, the pull speeds up over this many steps and then keeps its pace (see
+    :func:`ramped_fractions`) instead of starting on a minimum-jerk profile's slow tail."""
 
     _plans: ClassVar[dict[tuple, GraspCandidate]] = {}
     """Opening plans per scene: the kitchen is fixed, only the arm's start varies."""
@@ -217,7 +260,7 @@ class KitchenExpert(ScriptedExpert):
         q = plan.add(to_pregrasp, GRIPPER_OPEN_COMMAND)
         q = plan.add(best.approach[1:], GRIPPER_OPEN_COMMAND)
         q = plan.hold(q, 3, GRIPPER_OPEN_COMMAND)
-        q = plan.hold(q, 6, GRIPPER_CLOSE_COMMAND)
+        q = plan.hold(q, self.closed_hold_steps, GRIPPER_CLOSE_COMMAND)
         q = plan.add(best.path[1:], GRIPPER_CLOSE_COMMAND)
         plan.hold(q, 10, GRIPPER_CLOSE_COMMAND)
         return plan.arrays()
@@ -226,7 +269,7 @@ class KitchenExpert(ScriptedExpert):
         """The approach and opening path for this scene, planned once and then cached."""
         handle, door_rotation = env.site_pose(self.handle_site)
         key = (
-            type(self).__name__, self.open_to, self.open_seconds, self.pitches, self.yaw_offsets,
+            type(self).__name__, self.open_to, self.open_seconds, self.pitches, self.yaw_offsets, self.required_clearance,
             tuple(np.round(handle, 4)), round(self.joint_value(env), 4),
             tuple(np.round(self.planner.robot.lower, 4)), tuple(np.round(self.planner.robot.upper, 4)),
         )
@@ -255,13 +298,21 @@ class KitchenExpert(ScriptedExpert):
         candidate = self._candidate(env, rotation, posture, steps)
         candidate.approach = self._approach(candidate)
         start = self.joint_value(env)
-        fractions = np.concatenate([[0.0], minimum_jerk_fractions(len(candidate.path) - 1)])
+        fractions = np.concatenate([[0.0], self.opening_fractions(len(candidate.path) - 1)])
         depths = [checker.penetration(q, start, OPEN_FINGER) for q in candidate.approach]
         depths += [
             checker.penetration(q, start + f * (self.open_to - start), CLOSED_FINGER)
             for q, f in zip(candidate.path, fractions)
         ]
         candidate.penetration = float(max(depths))
+        candidate.required_clearance = self.required_clearance
+        if self.required_clearance > 0:
+            gaps = [checker.clearance(q, start, OPEN_FINGER) for q in candidate.approach]
+            gaps += [
+                checker.clearance(q, start + f * (self.open_to - start), CLOSED_FINGER)
+                for q, f in zip(candidate.path, fractions)
+            ]
+            candidate.clearance = float(min(gaps))
         return candidate
 
     def _approach(self, candidate: GraspCandidate) -> np.ndarray:
@@ -280,6 +331,12 @@ class KitchenExpert(ScriptedExpert):
             path.append(q)
         return np.asarray(path[::-1])
 
+    def opening_fractions(self, steps: int) -> np.ndarray:
+        """Progress of the opening over its ``steps`` control steps (0 exclusive, 1 inclusive)."""
+        if self.pull_ramp_steps is None:
+            return minimum_jerk_fractions(steps)
+        return ramped_fractions(steps, self.pull_ramp_steps)
+
     def _opening_steps(self, candidate: GraspCandidate) -> int:
         """Control steps for the opening: ``open_seconds``, stretched to keep joint steps small."""
         period = self.planner.control_period
@@ -296,7 +353,7 @@ class KitchenExpert(ScriptedExpert):
         q = planner.solve_pose(grasp, rotation, posture, posture=posture)
         path, errors = [q], [np.linalg.norm(planner.gripper_position(q) - grasp)]
         extra = {} if self.orientation_cost is None else {"orientation_cost": np.asarray(self.orientation_cost)}
-        for position, pose_rotation in self.handle_path(env, grasp, rotation, minimum_jerk_fractions(steps)):
+        for position, pose_rotation in self.handle_path(env, grasp, rotation, self.opening_fractions(steps)):
             q = planner.solve_pose(position, pose_rotation, q, posture=path[0], iterations=60, **extra)
             path.append(q)
             errors.append(np.linalg.norm(planner.gripper_position(q) - position))
@@ -307,6 +364,22 @@ def minimum_jerk_fractions(steps: int) -> np.ndarray:
     """Minimum-jerk progress from 0 (exclusive) to 1 (inclusive) in ``steps`` steps."""
     t = np.arange(1, steps + 1) / steps
     return 10 * t**3 - 15 * t**4 + 6 * t**5
+
+
+def ramped_fractions(steps: int, ramp_steps: int) -> np.ndarray:
+    """Progress from 0 (exclusive) to 1 (inclusive) in ``steps`` steps whose speed ramps up
+    linearly over ``ramp_steps``, holds, and ramps down over the last ``ramp_steps``.
+
+    A minimum-jerk profile covers under 1% of its distance in its first tenth: at the
+    start of a pull the arm looks as still as while it waited, and a policy that sees it
+    still cannot tell waiting from leaving; it can wait for good. Here the arm is visibly
+    on its way after a few steps. Its peak speed, ``steps / (steps - ramp_steps)`` times
+    the average, stays below a minimum-jerk profile's 1.875 times for ``ramp_steps`` up to
+    nearly half the steps.
+    """
+    k = np.arange(1, steps + 1)
+    speed = np.minimum(1.0, np.minimum(k / ramp_steps, (steps - k + 1) / ramp_steps))
+    return np.cumsum(speed) / speed.sum()
 
 
 def facing_posture(target: np.ndarray) -> np.ndarray:
@@ -363,7 +436,16 @@ class KitchenHingeCabinetExpert(HingeDoorExpert):
     joint = "right_hinge_cabinet"
     open_to = 1.25  # complete once past 1.15 (goal 1.45)
     pitches = (-0.5, 0.0)  # the handle is 0.8 m above the base: reach it from below
-    yaw_offsets = (np.radians(20), np.radians(30))
+    yaw_offsets = (np.radians(10), np.radians(20), np.radians(30))
+    # The turned gripper puts the wrist beside the LEFT door's handle bar: 2.4 cm from it at
+    # 20 deg, 4.0 cm at 10 deg (the bar slips out of an unturned grip). A policy's wrist that
+    # strays by more hooks that bar and stalls the pull.
+    required_clearance = 0.035
+    # The fingers close on the bar in 2 steps; the arm then stood still for 10 steps (4 more
+    # of waiting, 6 of the minimum-jerk start), and a policy trained on that waited there
+    # until the episode ended (3 of 4 probed failures): close, then pull at once.
+    closed_hold_steps = 3
+    pull_ramp_steps = 4
     # The door turns 66 deg: the gripper keeps its heading (the bar turns between the
     # pads), so the pull swings from 20 deg to ~85 deg off the fingers' axis, ever more
     # into a pad; its pitch is left free (turning about the closing axis keeps the bar
