@@ -102,3 +102,13 @@ def test_the_put_cube_recipe_trains_in_a_box_around_the_task_and_the_config_read
     assert RECIPES["PushButtonElbow-v0"].policy_flags() == []  # the arm's whole reach
     config = draccus.parse(KADPConfig, args=[flag.replace("--policy.", "--") for flag in flags])
     assert config.workspace_low == (0.2, -0.35, -0.1) and config.workspace_high == (0.9, 0.35, 0.6)
+
+
+def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to_training():
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from lerobot_kadp.cli.quickstart import LEROBOT_NUM_WORKERS, default_num_workers
+
+    assert LEROBOT_NUM_WORKERS == TrainPipelineConfig.__dataclass_fields__["num_workers"].default
+    assert default_num_workers(2) == 1 and default_num_workers(1) == 1 and default_num_workers(None) == 1
+    assert default_num_workers(3) == 2 and default_num_workers(16) == LEROBOT_NUM_WORKERS

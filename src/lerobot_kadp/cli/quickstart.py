@@ -36,6 +36,19 @@ EVAL_SEED = 1000
 """lerobot-eval's first episode seed; demonstrations are recorded from seed 0, far below."""
 
 
+LEROBOT_NUM_WORKERS = 4
+"""lerobot-train's own default number of dataloader workers."""
+
+
+def default_num_workers(cpu_count: int | None) -> int:
+    """lerobot-train's default, but leaving a core to the training process.
+
+    On 2 cores one worker reads batches on the second core while the first trains; more
+    workers would only take CPU from the updates. On a larger machine LeRobot's default.
+    """
+    return max(1, min(LEROBOT_NUM_WORKERS, (cpu_count or 2) - 1))
+
+
 def _run(command: list[str], log: Path) -> None:
     """Run a CLI, streaming its output to the terminal and to a log file.
 
@@ -134,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
                              "needs far longer training)")
     parser.add_argument("--batch-size", type=int, default=None, help="training batch (default: the recipe's)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
-    parser.add_argument("--num-workers", type=int, default=1,
-                        help="dataloader workers (1: batches are read on the second core while the first trains)")
+    parser.add_argument("--num-workers", type=int, default=default_num_workers(os.cpu_count()),
+                        help="dataloader workers (default: lerobot-train's 4, at most one fewer than the cores)")
     parser.add_argument("--output", type=Path, default=Path("outputs/quickstart"))
     parser.add_argument("--data", type=Path, default=None,
                         help="demonstrations folder (default: <output>/data); reused and topped up if it exists")
