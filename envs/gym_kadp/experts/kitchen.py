@@ -18,10 +18,11 @@ set to where the plan has moved it); the one that stays reachable and collision-
 with the least joint travel is executed. An expert may also ask for clearance: a plan
 that keeps ``required_clearance`` from every part of the kitchen but the door it opens
 then wins over one that only just misses it, so that a policy imitating it has room to
-err (the hinged cabinet's left door stands 2.4 cm from the wrist of its tightest plan). The kitchen's scene is fixed and each seed only
-perturbs the arm's start, so everything from the pre-grasp on is planned once per scene
-from FrankaKitchen's nominal start and cached; an episode only adds the joint move from
-its own start to the pre-grasp.
+err (the hinged cabinet's left door stands 2.4 cm from the wrist of its tightest plan).
+
+The kitchen's scene is fixed and each seed only perturbs the arm's start, so everything
+from the pre-grasp on is planned once per scene from FrankaKitchen's nominal start and
+cached; an episode only adds the joint move from its own start to the pre-grasp.
 """
 
 from __future__ import annotations
@@ -269,7 +270,8 @@ class KitchenExpert(ScriptedExpert):
         """The approach and opening path for this scene, planned once and then cached."""
         handle, door_rotation = env.site_pose(self.handle_site)
         key = (
-            type(self).__name__, self.open_to, self.open_seconds, self.pitches, self.yaw_offsets, self.required_clearance,
+            type(self).__name__, self.open_to, self.open_seconds, self.pitches, self.yaw_offsets,
+            self.required_clearance, self.pull_ramp_steps,
             tuple(np.round(handle, 4)), round(self.joint_value(env), 4),
             tuple(np.round(self.planner.robot.lower, 4)), tuple(np.round(self.planner.robot.upper, 4)),
         )
