@@ -179,7 +179,8 @@ def write_report(output: Path) -> Path:
     text = (
         "# KADP and the paper's baselines on gym_kadp\n\n"
         "Success on evaluation seeds from 1000 on (no demonstration used them), one row per task and\n"
-        "variant, mean ± std over training seeds; the paper's real-robot figure (Table II) beside.\n\n"
+        "variant, mean ± sample standard deviation over training seeds; the paper's real-robot\n"
+        "figure (Table II) beside.\n\n"
         + results_table(results)
     )
     chart = _success_chart(output, results)
