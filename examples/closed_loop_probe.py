@@ -74,7 +74,9 @@ WRIST_BODY = "panda0_link7"
 
 
 def expert_wrist_path(env, task_name: str, seed: int) -> np.ndarray:
-    """The wrist positions (world, m) of the task's expert on ``seed``, step by step."""
+    """The wrist positions (world, m) of the task's expert on ``seed``, step by step.
+
+    The expert as the code has it now: compare only checkpoints trained on its demonstrations."""
     from gym_kadp.experts.registry import make_expert
 
     task = env.unwrapped

@@ -445,7 +445,7 @@ class KitchenHingeCabinetExpert(HingeDoorExpert):
     required_clearance = 0.035
     # The fingers close on the bar in 2 steps; the arm then stood still for 10 steps (4 more
     # of waiting, 6 of the minimum-jerk start), and a policy trained on that waited there
-    # until the episode ended (3 of 4 probed failures): close, then pull at once.
+    # until the episode ended (5 of 6 probed failures): close, then pull at once.
     closed_hold_steps = 3
     pull_ramp_steps = 4
     # The door turns 66 deg: the gripper keeps its heading (the bar turns between the
