@@ -253,7 +253,7 @@ class BenchedPolicy:
         return sum(p.numel() for p in self._parameters)
 
 
-def _preset_optimizer(policy, config) -> tuple[torch.optim.Optimizer, float]:
+def preset_optimizer(policy, config) -> tuple[torch.optim.Optimizer, float]:
     """(optimizer, gradient-clip norm) of the policy's training preset, as lerobot-train builds them."""
     preset = config.get_optimizer_preset()
     return preset.build(policy.get_optim_params()), preset.grad_clip_norm
@@ -282,7 +282,7 @@ def build_kadp(name: str, overrides: dict[str, Any], num_points: int, train: lis
     )
     torch.manual_seed(seed)
     policy = KADPPolicy(config)
-    return BenchedPolicy(name, policy, *_preset_optimizer(policy, config), train, obs, kadp_preprocessing(config))
+    return BenchedPolicy(name, policy, *preset_optimizer(policy, config), train, obs, kadp_preprocessing(config))
 
 
 def kadp_preprocessing(config) -> Callable[[dict[str, Tensor]], dict[str, Tensor]]:
@@ -316,7 +316,7 @@ def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> Be
     policy.config.device = "cpu"
     policy.to("cpu")
     state = copy.deepcopy(policy.state_dict())
-    return BenchedPolicy(TRAINED, policy, *_preset_optimizer(policy, policy.config), train, obs,
+    return BenchedPolicy(TRAINED, policy, *preset_optimizer(policy, policy.config), train, obs,
                          kadp_preprocessing(policy.config), acting_state=state)
 
 
@@ -358,7 +358,7 @@ def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: i
     )
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config)
-    return BenchedPolicy(REFERENCE, policy, *_preset_optimizer(policy, config), train, obs, preprocess)
+    return BenchedPolicy(REFERENCE, policy, *preset_optimizer(policy, config), train, obs, preprocess)
 
 
 class ReferenceInputs:

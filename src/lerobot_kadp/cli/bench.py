@@ -66,6 +66,20 @@ def _add_policy_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="also time this trained KADP policy (a pretrained_model folder) as 'kadp_trained'")
 
 
+def _add_data_loading_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "data-loading", help="lerobot-train's per-sample read and KADP's preprocessing vs. one update, same run"
+    )
+    parser.add_argument("--dataset-root", required=True, help="local folder of a recorded dataset (kadp-collect's)")
+    parser.add_argument("--dataset-repo-id", default=None, help="its repo id (default: local/<folder name>)")
+    parser.add_argument("--samples", type=int, default=200, help="timed samples per reader")
+    parser.add_argument("--batch-size", type=int, default=16, help="training batch size")
+    parser.add_argument("--steps", type=int, default=10, help="timed training steps")
+    parser.add_argument("--warmup", type=int, default=2, help="untimed reads and steps first")
+    parser.add_argument("--robot", default="panda", choices=known_robots(), help="the arm the dataset was recorded on")
+    parser.add_argument("--seed", type=int, default=0)
+
+
 def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> list[str]:
     from gym_kadp import TASKS
 
@@ -88,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_env_parser(subparsers)
     _add_experts_parser(subparsers)
     _add_policy_parser(subparsers)
+    _add_data_loading_parser(subparsers)
     args = parser.parse_args(argv)
     import torch
 
@@ -165,6 +180,20 @@ def main(argv: list[str] | None = None) -> int:
             kadp_checkpoint=args.kadp_checkpoint,
         )
         text = format_policy_table(figures)
+    elif args.benchmark == "data-loading":
+        from lerobot_kadp.benchmarks.data_loading import format_data_loading_table, run_data_loading_benchmark
+
+        root = Path(args.dataset_root)
+        if not (root / "meta" / "info.json").is_file():
+            parser.error(f"--dataset-root {root} is not a LeRobot dataset: expected {root / 'meta' / 'info.json'}")
+        for name in ("samples", "batch_size", "steps"):
+            if getattr(args, name) < 1:
+                parser.error(f"--{name.replace('_', '-')} must be >= 1")
+        figures = run_data_loading_benchmark(
+            args.dataset_repo_id or f"local/{root.name}", str(root), samples=args.samples,
+            batch_size=args.batch_size, steps=args.steps, warmup=args.warmup, seed=args.seed, robot=args.robot,
+        )
+        text = format_data_loading_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands
         parser.error(f"unknown benchmark {args.benchmark}")
 

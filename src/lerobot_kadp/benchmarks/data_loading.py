@@ -1,0 +1,236 @@
+"""``kadp-bench data-loading``: what lerobot-train's data path costs per batch against one KADP update.
+
+Why this exists: on a 2-core machine the DataLoader worker and the update share the CPU, so
+every millisecond spent reading a sample is a millisecond the training does not get. The
+logged ``data_s`` of lerobot-train only shows how long the update *waited* for its batch,
+which depends on how many workers prefetch; the CPU the reading costs is hidden. This
+benchmark measures that cost directly, on a recorded dataset, with the policy's own delta
+timestamps, as lerobot-train builds them:
+
+* ``lerobot_reader``: ``LeRobotDataset.__getitem__`` of the installed LeRobot, the call every
+  lerobot-train worker makes per sample;
+* ``column_views`` (the reference, same run, same indices, calls interleaved): the same sample
+  read through one ``select_columns`` view per delta-timestamp key. LeRobot 0.6's reader asks
+  ``hf_dataset[key][indices]``; with a custom transform (LeRobot always sets one) ``datasets``
+  >= 4.4 then formats every column of those rows, so the 16-row action window converts 16
+  point clouds it throws away. Per-key views read only the asked column (LeRobot 0.7's reader
+  does this);
+* ``in_memory`` (the floor): the same sample gathered from one torch tensor per column, loaded
+  once. Both references are checked to return the same tensors as LeRobot's reader before
+  they are timed;
+* ``preprocess``: KADP's saved preprocessor pipeline on a collated batch (lerobot-train counts
+  it in ``data_s`` too);
+* ``update``: one KADP training step on that batch (forward, backward, clipping, the preset's
+  optimizer, the EMA), as lerobot-train runs it.
+
+``loading_share_of_update`` is (batch_size x per-sample read + preprocess) / update: the
+loading's CPU against the update's, whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from lerobot_kadp.benchmarks.timing import summarize_ms, time_each, time_interleaved
+
+TARGET_LOADING_SHARE = 0.10
+"""Data loading at most 10% of the update time (the training-throughput target)."""
+
+
+class ColumnViewReader:
+    """Reads a dataset's samples with one ``select_columns`` view per delta key.
+
+    Only tabular (non-video) datasets, such as ``kadp-collect``'s point-cloud recordings:
+    the reference has no video decoding to compare.
+    """
+
+    def __init__(self, dataset) -> None:
+        reader = dataset._ensure_reader()
+        if dataset.meta.video_keys:
+            raise ValueError(
+                f"the column-view reference reads tabular datasets only; {dataset.repo_id} has video keys "
+                f"{dataset.meta.video_keys}"
+            )
+        self._reader = reader
+        self._hf = reader.hf_dataset
+        self._views = {key: self._hf.select_columns(key) for key in (reader.delta_indices or {})}
+        self._tasks = dataset.meta.tasks
+
+    @property
+    def delta_indices(self) -> dict[str, list[int]]:
+        """Delta key -> frame offsets the sample's windows read (empty without delta timestamps)."""
+        return dict(self._reader.delta_indices or {})
+
+    def __getitem__(self, idx: int) -> dict[str, Any]:
+        item = self._hf[idx]
+        if self._reader.delta_indices is not None:
+            query, padding = self._reader._get_query_indices(item["index"].item(), item["episode_index"].item())
+            to_relative = self._reader._absolute_to_relative_idx
+            item = {**item, **padding}
+            for key, absolute in query.items():
+                rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
+                item[key] = torch.stack(self._views[key][rows][key])
+        item["task"] = self._tasks.iloc[item["task_index"].item()].name
+        return item
+
+
+class InMemoryReader(ColumnViewReader):
+    """Reads the same samples from torch tensors held in memory, one per column, indexed directly.
+
+    The floor of what reading can cost: the recordings are a few thousand frames, small
+    enough to sit in memory, and a sample is then a handful of tensor gathers.
+    """
+
+    def __init__(self, dataset) -> None:
+        super().__init__(dataset)
+        columns = [name for name in self._hf.column_names if name != "task"]
+        table = self._hf.with_format("torch", columns=columns)[:]
+        self._columns = {name: table[name] for name in columns}
+
+    def __getitem__(self, idx: int) -> dict[str, Any]:
+        item = {name: column[idx] for name, column in self._columns.items()}
+        if self._reader.delta_indices is not None:
+            query, padding = self._reader._get_query_indices(item["index"].item(), item["episode_index"].item())
+            to_relative = self._reader._absolute_to_relative_idx
+            item.update(padding)
+            for key, absolute in query.items():
+                rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
+                item[key] = self._columns[key][rows]
+        item["task"] = self._tasks.iloc[item["task_index"].item()].name
+        return item
+
+
+def same_sample(first: dict[str, Any], second: dict[str, Any]) -> bool:
+    """Whether two samples hold the same keys and equal values (tensors exactly)."""
+    if first.keys() != second.keys():
+        return False
+    for key, value in first.items():
+        other = second[key]
+        if isinstance(value, torch.Tensor):
+            if not (isinstance(other, torch.Tensor) and value.shape == other.shape and torch.equal(value, other)):
+                return False
+        elif value != other:
+            return False
+    return True
+
+
+def open_training_dataset(repo_id: str, root: str | None, config):
+    """The dataset as lerobot-train opens it for ``config``: its delta timestamps from the policy."""
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    return LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(config, meta))
+
+
+def run_data_loading_benchmark(
+    repo_id: str,
+    root: str | None,
+    samples: int = 200,
+    batch_size: int = 16,
+    steps: int = 10,
+    warmup: int = 2,
+    seed: int = 0,
+    robot: str = "panda",
+) -> dict:
+    """Time the reader, its column-view reference, KADP's preprocessing and its update; return the figures."""
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    from lerobot_kadp.benchmarks.policy import BenchedPolicy, preset_optimizer
+    from lerobot_kadp.configuration_kadp import KADPConfig
+
+    started = time.perf_counter()
+    config = KADPConfig(device="cpu", robot=robot)
+    dataset = open_training_dataset(repo_id, root, config)
+    views = ColumnViewReader(dataset)
+    memory = InMemoryReader(dataset)
+    delta_indices = views.delta_indices
+    rng = np.random.default_rng(seed)
+    indices = [int(i) for i in rng.integers(0, len(dataset), size=max(samples, warmup + 1))]
+    for index in indices[:warmup]:
+        dataset[index], views[index], memory[index]  # noqa: B018  (warm the caches of all three)
+    for name, reference in (("column-view", views), ("in-memory", memory)):
+        mismatched = [i for i in indices[:20] if not same_sample(dataset[i], reference[i])]
+        if mismatched:
+            raise RuntimeError(f"the {name} reference differs from LeRobotDataset at indices {mismatched}")
+    calls = [(i,) for i in indices[:samples]]
+    reader_s, views_s = time_interleaved(dataset.__getitem__, views.__getitem__, calls)
+    memory_s = time_each(memory.__getitem__, calls)
+
+    torch.manual_seed(seed)
+    policy = make_policy(config, ds_meta=dataset.meta)
+    preprocessor, _ = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    loader = torch.utils.data.DataLoader(
+        dataset, batch_size=batch_size, shuffle=True, num_workers=0, drop_last=True,
+        generator=torch.Generator().manual_seed(seed),
+    )
+    raw = []
+    for batch in loader:
+        raw.append(batch)
+        if len(raw) == warmup + steps:
+            break
+    preprocess_s = time_each(preprocessor, [(batch,) for batch in raw])
+    bench = BenchedPolicy("kadp", policy, *preset_optimizer(policy, config), raw, [], preprocessor)
+    policy.train()
+    for index in range(warmup):
+        bench.train_step(index)
+    update_s = time_each(bench.train_step, [(warmup + i,) for i in range(steps)])
+
+    per_sample = {
+        "lerobot_reader": summarize_ms(reader_s), "column_views": summarize_ms(views_s),
+        "in_memory": summarize_ms(memory_s),
+    }
+    preprocess = summarize_ms(preprocess_s)
+    update = summarize_ms(update_s)
+    shares = {
+        name: (batch_size * row["median_ms"] + preprocess["median_ms"]) / update["median_ms"]
+        for name, row in per_sample.items()
+    }
+    return {
+        "settings": {
+            "dataset_repo_id": repo_id, "dataset_root": root, "frames": len(dataset),
+            "num_points": int(dataset[0]["observation.pointcloud"].shape[-2]), "batch_size": batch_size,
+            "samples": samples, "steps": steps, "warmup": warmup, "seed": seed, "threads": torch.get_num_threads(),
+            "delta_keys": sorted(delta_indices),
+            "delta_rows_per_sample": sum(len(v) for v in delta_indices.values()),
+        },
+        "per_sample": per_sample,
+        "reader_vs_views": per_sample["lerobot_reader"]["median_ms"] / per_sample["column_views"]["median_ms"],
+        "preprocess_per_batch": preprocess,
+        "update_per_batch": update,
+        "loading_share_of_update": shares,
+        "target_loading_share": TARGET_LOADING_SHARE,
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+
+
+def format_data_loading_table(figures: dict) -> str:
+    """The figures as a short Markdown report: per-sample reads, the batch and the shares."""
+    s = figures["settings"]
+    batch = s["batch_size"]
+    pre = figures["preprocess_per_batch"]["median_ms"]
+    update = figures["update_per_batch"]["median_ms"]
+    lines = [
+        f"data loading vs KADP update: {s['frames']} frames of {s['dataset_repo_id']}, {s['num_points']} points, "
+        f"batch {batch}, {s['delta_rows_per_sample']} delta rows per sample ({', '.join(s['delta_keys'])}), "
+        f"{s['threads']} torch thread(s); medians",
+        "",
+        "| reader | ms / sample | ms / batch (+ preprocess) | share of update | target |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in figures["per_sample"].items():
+        per_batch = batch * row["median_ms"] + pre
+        share = figures["loading_share_of_update"][name]
+        verdict = "met" if share <= figures["target_loading_share"] else "not met"
+        lines.append(f"| {name} | {row['median_ms']:.2f} | {per_batch:.1f} | {share:.2f} | "
+                     f"<= {figures['target_loading_share']:.2f}: {verdict} |")
+    lines += [
+        "",
+        f"KADP preprocess {pre:.1f} ms / batch; update {update:.1f} ms / batch; "
+        f"LeRobot's reader / column views: {figures['reader_vs_views']:.1f}x",
+    ]
+    return "\n".join(lines)
