@@ -66,16 +66,24 @@ class ColumnViewReader:
         return dict(self._reader.delta_indices or {})
 
     def __getitem__(self, idx: int) -> dict[str, Any]:
-        item = self._hf[idx]
+        item = self._row(idx)
         if self._reader.delta_indices is not None:
             query, padding = self._reader._get_query_indices(item["index"].item(), item["episode_index"].item())
             to_relative = self._reader._absolute_to_relative_idx
-            item = {**item, **padding}
+            item.update(padding)
             for key, absolute in query.items():
                 rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
-                item[key] = torch.stack(self._views[key][rows][key])
+                item[key] = self._window(key, rows)
         item["task"] = self._tasks.iloc[item["task_index"].item()].name
         return item
+
+    def _row(self, idx: int) -> dict[str, Any]:
+        """Every column of frame ``idx`` (relative index), as tensors."""
+        return dict(self._hf[idx])
+
+    def _window(self, key: str, rows: list[int]) -> torch.Tensor:
+        """Column ``key`` at ``rows``, stacked: the sample's delta window."""
+        return torch.stack(self._views[key][rows][key])
 
 
 class InMemoryReader(ColumnViewReader):
@@ -91,17 +99,11 @@ class InMemoryReader(ColumnViewReader):
         table = self._hf.with_format("torch", columns=columns)[:]
         self._columns = {name: table[name] for name in columns}
 
-    def __getitem__(self, idx: int) -> dict[str, Any]:
-        item = {name: column[idx] for name, column in self._columns.items()}
-        if self._reader.delta_indices is not None:
-            query, padding = self._reader._get_query_indices(item["index"].item(), item["episode_index"].item())
-            to_relative = self._reader._absolute_to_relative_idx
-            item.update(padding)
-            for key, absolute in query.items():
-                rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
-                item[key] = self._columns[key][rows]
-        item["task"] = self._tasks.iloc[item["task_index"].item()].name
-        return item
+    def _row(self, idx: int) -> dict[str, Any]:
+        return {name: column[idx] for name, column in self._columns.items()}
+
+    def _window(self, key: str, rows: list[int]) -> torch.Tensor:
+        return self._columns[key][rows]
 
 
 def same_sample(first: dict[str, Any], second: dict[str, Any]) -> bool:
