@@ -43,6 +43,27 @@ def test_collect_writes_a_dataset_lerobot_loads(tmp_path):
     # The recorded actions are the env's own action format: joints inside limits + gripper flag.
     actions = np.stack([dataset[i]["action"].numpy() for i in range(dataset.num_frames)])
     assert set(np.unique(actions[:, 7])) <= {0.0, 1.0}
+    assert dataset.meta.robot_type == "panda"
+
+
+@pytest.mark.parametrize("task, arm", [("PickCube-v0", "panda"), ("KitchenMicrowave-v0", "panda_kitchen"),
+                                       ("SO101PickCube-v0", "so101")])
+def test_a_recording_names_the_arm_its_task_runs(task, arm):
+    """The dataset's robot_type is how a policy that names no arm learns the kitchen's joint-6 bound."""
+    import gymnasium as gym
+
+    import gym_kadp  # noqa: F401
+    from lerobot_kadp.recording import feature_names_of, recorded_arm
+
+    from lerobot_kadp.kinematics.registry import robot_for_dataset_type
+
+    env = gym.make(f"gym_kadp/{task}", num_points=64)
+    try:
+        description = recorded_arm(env, task)
+    finally:
+        env.close()
+    assert description.name == arm
+    assert robot_for_dataset_type(feature_names_of(description)[2]) == arm
 
 
 def test_a_recording_is_not_topped_up_with_another_point_sampling(tmp_path):

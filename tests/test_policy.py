@@ -346,6 +346,41 @@ def test_validate_features_rejects_a_state_of_the_wrong_size():
         KADPPolicy(KADPConfig(device="cpu", **features(state_dim=7)))
 
 
+def test_a_config_that_names_no_arm_takes_the_datasets_with_the_settings_that_arm_decides():
+    config = KADPConfig(device="cpu")
+    assert config.robot == "panda" and config.nodes == "node8"
+    assert config.adopt_dataset_robot("so101_follower") == "so101"  # LeRobot's robot type of the SO-101
+    so101 = KADPConfig(device="cpu", robot="so101")
+    for name in ("robot", "nodes", "gripper_max_opening", "workspace_low", "workspace_high", "kinematic_constraints"):
+        assert getattr(config, name) == getattr(so101, name), name
+    # Adopted once: a second dataset name does not move it again.
+    assert config.adopt_dataset_robot("panda") is None and config.robot == "so101"
+
+    # What the user set stays: a named arm, and settings given beside an adopted arm.
+    named = KADPConfig(device="cpu", robot="panda")
+    assert named.adopt_dataset_robot("panda_kitchen") is None and named.robot == "panda"
+    boxed = KADPConfig(device="cpu", workspace_low=(0.1, -0.3, 0.0), workspace_high=(0.8, 0.3, 0.6), nodes="node5")
+    assert boxed.adopt_dataset_robot("panda_kitchen") == "panda_kitchen"
+    assert boxed.workspace_low == (0.1, -0.3, 0.0) and boxed.nodes == "node5" and boxed.kinematic_constraints is False
+    # An arm KADP does not know, or none, leaves the default.
+    for robot_type in ("koch_follower", None, ""):
+        other = KADPConfig(device="cpu")
+        assert other.adopt_dataset_robot(robot_type) is None and other.robot == "panda"
+
+
+def test_the_policy_adopts_the_arm_of_the_dataset_lerobot_passes_it(panda):
+    from types import SimpleNamespace
+
+    from lerobot_kadp.kinematics.registry import get_description
+
+    kitchen = KADPPolicy(KADPConfig(device="cpu", **features()), dataset_meta=SimpleNamespace(robot_type="panda_kitchen"))
+    assert kitchen.config.robot == "panda_kitchen"
+    lower, _ = get_description("panda_kitchen").joint_limits["robot:panda0_joint6"]
+    assert kitchen.robot.lower[5] == pytest.approx(lower) and lower > panda.lower[5]
+    plain = KADPPolicy(KADPConfig(device="cpu", **features()))
+    assert plain.config.robot == "panda" and plain.robot.lower[5] == pytest.approx(panda.lower[5])
+
+
 def test_config_rejects_bad_settings():
     with pytest.raises(SettingError, match="action_space"):
         KADPConfig(device="cpu", action_space="cartesian")

@@ -48,7 +48,8 @@ def test_so101_pick_cube_records_trains_and_evaluates(tmp_path):
     out = tmp_path / "train"
     env_args = ["--env.type=kadp", "--env.task=SO101PickCube-v0", f"--env.num_points={POINTS}", "--env.episode_length=10"]
     done = run(
-        script("lerobot-train"), "--policy.type=kadp", "--policy.robot=so101", "--dataset.repo_id=local/so101_demo",
+        # No --policy.robot: the policy takes the arm the dataset names (robot_type so101_follower).
+        script("lerobot-train"), "--policy.type=kadp", "--dataset.repo_id=local/so101_demo",
         f"--dataset.root={data}", *env_args, "--policy.device=cpu", "--policy.push_to_hub=false", "--steps=2",
         "--batch_size=2", "--env_eval_freq=0", "--save_freq=2", "--log_freq=1", "--num_workers=0", f"--output_dir={out}",
         timeout=900,
@@ -73,9 +74,10 @@ def test_so101_pick_cube_records_trains_and_evaluates(tmp_path):
     assert result["overall"]["n_episodes"] == 1 and 0.0 <= result["overall"]["pc_success"] <= 100.0
     assert [json.loads(line)["steps"] for line in episode_log.read_text().splitlines()] == [10]
 
-    # A Panda policy on the SO-101's dataset is refused, naming the joints it expected.
+    # A Panda policy, named, on the SO-101's dataset is refused, naming the joints it expected.
     done = run(
-        script("lerobot-train"), "--policy.type=kadp", "--dataset.repo_id=local/so101_demo", f"--dataset.root={data}",
+        script("lerobot-train"), "--policy.type=kadp", "--policy.robot=panda", "--dataset.repo_id=local/so101_demo",
+        f"--dataset.root={data}",
         *env_args, "--policy.device=cpu", "--policy.push_to_hub=false", "--steps=1", f"--output_dir={tmp_path / 'bad'}",
     )
     assert done.returncode != 0 and "'observation.state' must have shape (8,)" in done.stderr

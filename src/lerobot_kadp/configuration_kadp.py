@@ -10,6 +10,7 @@ from a ``preset`` (``cpu`` fits a 2-core laptop, ``paper`` assumes a GPU).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,13 +21,25 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_kadp.errors import SettingError
 from lerobot_kadp.optimizer import KADPAdamWConfig
-from lerobot_kadp.kinematics.registry import get_description, known_node_sets, known_robots, register_description
+from lerobot_kadp.kinematics.registry import (
+    get_description,
+    known_node_sets,
+    known_robots,
+    register_description,
+    robot_for_dataset_type,
+)
+
+logger = logging.getLogger(__name__)
 
 POLICY_TYPE = "kadp"
 POINTCLOUD_KEY = "observation.pointcloud"
 
 ACTION_SPACES = ("node", "joint", "ee", "erj")
 FORWARD_MAPS = ("exact", "mlp")
+DEFAULT_ROBOT = "panda"
+"""The arm of a config that names none, when no dataset names one either."""
+ROBOT_SETTINGS = ("nodes", "gripper_max_opening", "workspace_low", "workspace_high", "kinematic_constraints")
+"""Settings whose unset value the arm's description decides."""
 
 # Sizes per preset: (encoder hidden dims, encoder output dim, U-Net down dims, points the
 # encoder reads; 0 = every point of the cloud). On a CPU the per-point MLP dominates a
@@ -60,7 +73,10 @@ class KADPConfig(PreTrainedConfig):
     Args:
         robot: name of the arm description the node features are computed for: a
             built-in arm (``panda``, ``panda_kitchen``: the Panda within FrankaKitchen's joint
-            bounds, ``so101``) or the one ``robot_file`` describes.
+            bounds, ``so101``) or the one ``robot_file`` describes. Unset, the arm the
+            training dataset was recorded on (its ``robot_type``, when it names a known arm:
+            kadp-collect writes the task's), else ``panda``: the kitchen's recordings differ
+            from the Panda's only in joint 6's bound, which no feature shape reveals.
         nodes: node set on the arm body that represents state and action; unset, the
             arm's default (the Panda's ``node8``, the paper's default, whose ablations are
             ``node5`` and ``node3``; the SO-101's ``node6``).
@@ -127,7 +143,7 @@ class KADPConfig(PreTrainedConfig):
             sampling schedules; prediction is always the clean sample (DP3, Eq. 8).
     """
 
-    robot: str = "panda"
+    robot: str | None = None
     nodes: str | None = None
     robot_file: str | None = None
     robot_description: dict[str, Any] | None = None
@@ -182,7 +198,12 @@ class KADPConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        # Remembered (not saved) so that adopt_dataset_robot can redo what the arm decides.
+        self._robot_left_unset = self.robot is None and not self.robot_file and not self.robot_description
+        self._robot_settings_left_unset = tuple(name for name in ROBOT_SETTINGS if getattr(self, name) is None)
         self._resolve_robot_description()
+        if self.robot is None:
+            self.robot = DEFAULT_ROBOT
         if self.robot not in known_robots():
             raise SettingError(
                 f"Unknown robot {self.robot!r}; known robots: {known_robots()} "
@@ -287,6 +308,31 @@ class KADPConfig(PreTrainedConfig):
         except (DescriptionError, ValueError, FileNotFoundError) as error:
             raise SettingError(f"robot description: {error}") from None
         self.robot = description.name
+
+    def adopt_dataset_robot(self, robot_type: str | None) -> str | None:
+        """Take the training dataset's arm when no arm was named; returns the arm adopted, or None.
+
+        LeRobot builds the config from the command line before it opens the dataset, so
+        the arm is settled here, when the policy is made from the dataset's metadata (before
+        its preprocessor is made from this config). Settings the arm decides and the user
+        left unset (nodes, workspace box, gripper opening, constraints) follow the new arm.
+        A named arm is kept; a dataset of another known arm only gets a warning, since the
+        shape checks catch arms that differ in their joints and nothing catches the rest.
+        """
+        target = robot_for_dataset_type(robot_type)
+        if target is None or target == self.robot:
+            return None
+        if not self._robot_left_unset:
+            logger.warning(
+                "KADP: the dataset was recorded on %r (robot_type %r) but the policy is set for %r", target,
+                robot_type, self.robot,
+            )
+            return None
+        self.robot = target
+        for name in self._robot_settings_left_unset:
+            setattr(self, name, None)
+        self.__post_init__()
+        return target
 
     def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
         """Check a dataset's feature names against the arm's convention (LeRobot calls this in training).

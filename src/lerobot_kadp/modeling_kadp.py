@@ -77,8 +77,13 @@ class KADPPolicy(PreTrainedPolicy):
     name = "kadp"
 
     def __init__(self, config: KADPConfig, **kwargs) -> None:
-        """``kwargs`` (dataset_stats, dataset_meta from LeRobot's factory) are unused:
-        KADP normalises by the workspace box and the joint limits, never by statistics."""
+        """``kwargs`` come from LeRobot's factory. ``dataset_meta`` names the arm the data was
+        recorded on (adopted when the config names none); ``dataset_stats`` are unused: KADP
+        normalises by the workspace box and the joint limits, never by statistics."""
+        dataset_meta = kwargs.get("dataset_meta")
+        adopted = config.adopt_dataset_robot(getattr(dataset_meta, "robot_type", None))
+        if adopted is not None:
+            logger.info("KADP: robot %r, the arm the dataset was recorded on", adopted)
         super().__init__(config)
         config.validate_features()
         self.config = config

@@ -94,6 +94,19 @@ def feature_names_of(description) -> tuple[list[str], list[str], str]:
     return list(convention.state_names), list(convention.action_names), convention.robot_type or description.name
 
 
+def recorded_arm(env, task: str):
+    """The description of the arm ``env`` runs: the env's own, else the task's registered one.
+
+    The kitchen envs build no description of their own, but their arm's joint-6 bound is
+    not the Panda's; the dataset's ``robot_type`` tells the policy which arm it trains.
+    """
+    import gym_kadp
+
+    from lerobot_kadp.kinematics.registry import get_description
+
+    return getattr(env.unwrapped, "robot_description", None) or get_description(gym_kadp.task_robot(task))
+
+
 def open_dataset(
     repo_id: str,
     root: Path,
@@ -177,9 +190,7 @@ def record(
     settings = RecordingSettings(task, num_points, video, camera, placement, seed_start, share)
     image_size = env.unwrapped.image_size
     try:
-        dataset, seed, attempts, kept = open_dataset(
-            repo_id, root, settings, image_size, resume, getattr(env.unwrapped, "robot_description", None)
-        )
+        dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume, recorded_arm(env, task))
     except RecordingError:
         env.close()
         raise

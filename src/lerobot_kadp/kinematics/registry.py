@@ -30,6 +30,22 @@ def known_robots() -> list[str]:
     return sorted(_ROBOTS)
 
 
+def robot_for_dataset_type(robot_type: str | None) -> str | None:
+    """The known arm a dataset's ``robot_type`` names, or None.
+
+    A recording names its arm by the description's name (``panda_kitchen``) or, for an arm
+    with a LeRobot joint convention, by LeRobot's robot type (the SO-101's ``so101_follower``).
+    """
+    if not robot_type:
+        return None
+    if robot_type in _ROBOTS:
+        return robot_type
+    for name, description in _ROBOTS.items():
+        if description.convention is not None and description.convention.robot_type == robot_type:
+            return name
+    return None
+
+
 def known_node_sets(robot: str) -> list[str]:
     return sorted(get_description(robot).node_sets)
 
