@@ -373,12 +373,25 @@ def test_the_policy_adopts_the_arm_of_the_dataset_lerobot_passes_it(panda):
 
     from lerobot_kadp.kinematics.registry import get_description
 
-    kitchen = KADPPolicy(KADPConfig(device="cpu", **features()), dataset_meta=SimpleNamespace(robot_type="panda_kitchen"))
+    kitchen = KADPPolicy(KADPConfig(device="cpu", **features()), dataset_meta=SimpleNamespace(robot_type="panda_kitchen", features={}))
     assert kitchen.config.robot == "panda_kitchen"
     lower, _ = get_description("panda_kitchen").joint_limits["robot:panda0_joint6"]
     assert kitchen.robot.lower[5] == pytest.approx(lower) and lower > panda.lower[5]
     plain = KADPPolicy(KADPConfig(device="cpu", **features()))
     assert plain.config.robot == "panda" and plain.robot.lower[5] == pytest.approx(panda.lower[5])
+    # An adopted arm's joint convention still checks the dataset's names (LeRobot checked them
+    # against the default arm, before the policy adopted the dataset's).
+    wrong_names = {"observation.state": {"names": [f"j{i}" for i in range(6)]}, "action": {"names": None}}
+    so101_features = {
+        "input_features": {
+            "observation.state": PolicyFeature(FeatureType.STATE, (6,)),
+            POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (NUM_POINTS, 3)),
+        },
+        "output_features": {"action": PolicyFeature(FeatureType.ACTION, (6,))},
+    }
+    with pytest.raises(SettingError, match="shoulder_pan.pos"):
+        KADPPolicy(KADPConfig(device="cpu", **so101_features),
+                   dataset_meta=SimpleNamespace(robot_type="so101_follower", features=wrong_names))
 
 
 def test_config_rejects_bad_settings():

@@ -84,6 +84,8 @@ class KADPPolicy(PreTrainedPolicy):
         adopted = config.adopt_dataset_robot(getattr(dataset_meta, "robot_type", None))
         if adopted is not None:
             logger.info("KADP: robot %r, the arm the dataset was recorded on", adopted)
+            # LeRobot checked the feature names against the arm before it was adopted.
+            config.set_dataset_feature_metadata(dataset_meta.features)
         super().__init__(config)
         config.validate_features()
         self.config = config
