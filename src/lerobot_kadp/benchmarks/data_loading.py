@@ -137,9 +137,12 @@ def run_data_loading_benchmark(
     steps: int = 10,
     warmup: int = 2,
     seed: int = 0,
-    robot: str = "panda",
+    robot: str | None = None,
 ) -> dict:
-    """Time the reader, its column-view reference, KADP's preprocessing and its update; return the figures."""
+    """Time the reader, its references, KADP's preprocessing and its update; return the figures.
+
+    ``robot`` None: the arm the dataset names, as lerobot-train picks it.
+    """
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     from lerobot_kadp.benchmarks.policy import BenchedPolicy, preset_optimizer

@@ -76,7 +76,8 @@ def _add_data_loading_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--batch-size", type=int, default=16, help="training batch size")
     parser.add_argument("--steps", type=int, default=10, help="timed training steps")
     parser.add_argument("--warmup", type=int, default=2, help="untimed reads and steps first")
-    parser.add_argument("--robot", default="panda", choices=known_robots(), help="the arm the dataset was recorded on")
+    parser.add_argument("--robot", default=None, choices=known_robots(),
+                        help="the policy's arm (default: the one the dataset names, as lerobot-train takes it)")
     parser.add_argument("--seed", type=int, default=0)
 
 
