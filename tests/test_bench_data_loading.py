@@ -13,12 +13,8 @@ import pytest
 from test_cli import run, script
 from test_collect_and_env_config import collect
 
-from lerobot_kadp.benchmarks.data_loading import (
-    ColumnViewReader,
-    InMemoryReader,
-    open_training_dataset,
-    same_sample,
-)
+from lerobot_kadp.benchmarks.data_loading import ColumnViewReader, ShippedReader, open_training_dataset
+from lerobot_kadp.in_memory_dataset import same_sample
 
 TINY = ("--samples", "6", "--steps", "2", "--warmup", "1", "--batch-size", "2")
 
@@ -31,20 +27,19 @@ def recording(tmp_path_factory):
     return root
 
 
-def test_both_references_return_lerobots_samples_with_the_policys_windows(recording):
+def test_the_column_view_reference_returns_lerobots_samples_with_the_policys_windows(recording):
     from lerobot_kadp.configuration_kadp import KADPConfig
 
     config = KADPConfig(device="cpu")
     dataset = open_training_dataset("local/test_pick", str(recording), config)
-    views, memory = ColumnViewReader(dataset), InMemoryReader(dataset)
+    views, shipped = ColumnViewReader(dataset), ShippedReader(dataset)
     assert views.delta_indices["action"] == config.action_delta_indices
     # Every frame, the episode edges (padded windows) included.
     for index in range(len(dataset)):
-        expected = dataset[index]
+        expected = shipped[index]
         assert expected["action"].shape[0] == len(config.action_delta_indices)
         assert same_sample(expected, views[index]), index
-        assert same_sample(expected, memory[index]), index
-    padded = [i for i in range(len(dataset)) if dataset[i]["action_is_pad"].any()]
+    padded = [i for i in range(len(dataset)) if shipped[i]["action_is_pad"].any()]
     assert padded, "the recording's episode ends should pad some action windows"
 
 
@@ -67,7 +62,8 @@ def test_the_cli_prints_each_reader_and_its_share_of_the_update(recording, tmp_p
     assert done.returncode == 0, done.stderr
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     assert json.loads(out.read_text()) == figures
-    assert list(figures["per_sample"]) == ["lerobot_reader", "column_views", "in_memory"]
+    assert list(figures["per_sample"]) == ["lerobot_reader", "in_memory", "column_views"]
+    assert figures["settings"]["in_memory_reading_active"] is True
     update = figures["update_per_batch"]["median_ms"]
     preprocess = figures["preprocess_per_batch"]["median_ms"]
     assert update > 0 and preprocess > 0

@@ -514,6 +514,7 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     losses = [float(part.split(":")[1]) for part in log.split() if part.startswith("loss:")]
     assert len(losses) == 4 and all(np.isfinite(losses)), losses
     assert "pc_success" in log and "node_error_mm:" in log
+    assert "lerobot_kadp: reading local/kadp_cli" in log and "from memory" in log  # the plugin's fast reader
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert (checkpoint / "model.safetensors").is_file()
     assert "kadp_action_safety_processor" in (checkpoint / "policy_postprocessor.json").read_text()

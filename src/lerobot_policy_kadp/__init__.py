@@ -6,6 +6,9 @@ the ``kadp`` policy type, the ``kadp`` env type, the ``kadp_sim`` robot type, th
 ``kadp_expert`` teleoperator type and KADP's processor steps with LeRobot's registries;
 :mod:`lerobot_kadp` itself stays free of LeRobot, so its kinematics core and ``gym_kadp``
 can be used without it.
+
+It also lets small tabular datasets (KADP's point-cloud recordings) be read from memory in
+lerobot-train: see :mod:`lerobot_kadp.in_memory_dataset` for why and for the safeguards.
 """
 
 from lerobot_kadp import processor_kadp  # noqa: F401  (registers the processor steps)
@@ -14,5 +17,8 @@ from lerobot_kadp import sim_robot  # noqa: F401  (registers the kadp_sim robot 
 from lerobot_kadp import expert_teleop  # noqa: F401  (registers the kadp_expert teleoperator type)
 from lerobot_kadp.configuration_kadp import KADPConfig
 from lerobot_kadp.env_config import KADPEnvConfig
+from lerobot_kadp.in_memory_dataset import install as _install_in_memory_reading
+
+_install_in_memory_reading()
 
 __all__ = ["KADPConfig", "KADPEnvConfig"]

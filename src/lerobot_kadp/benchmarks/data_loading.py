@@ -7,17 +7,19 @@ which depends on how many workers prefetch; the CPU the reading costs is hidden.
 benchmark measures that cost directly, on a recorded dataset, with the policy's own delta
 timestamps, as lerobot-train builds them:
 
-* ``lerobot_reader``: ``LeRobotDataset.__getitem__`` of the installed LeRobot, the call every
-  lerobot-train worker makes per sample;
-* ``column_views`` (the reference, same run, same indices, calls interleaved): the same sample
-  read through one ``select_columns`` view per delta-timestamp key. LeRobot 0.6's reader asks
+* ``lerobot_reader``: LeRobot's own ``DatasetReader.get_item`` (the installed LeRobot), the
+  call every lerobot-train worker makes per sample without this plugin;
+* ``in_memory`` (same run, same indices, calls interleaved with the first):
+  ``LeRobotDataset.__getitem__`` as lerobot-train calls it with the plugin installed, which
+  serves small tabular datasets from memory (:mod:`lerobot_kadp.in_memory_dataset`);
+* ``column_views``: the same sample read through one ``select_columns`` view per
+  delta-timestamp key, what LeRobot 0.7's reader does. LeRobot 0.6's reader asks
   ``hf_dataset[key][indices]``; with a custom transform (LeRobot always sets one) ``datasets``
-  >= 4.4 then formats every column of those rows, so the 16-row action window converts 16
-  point clouds it throws away. Per-key views read only the asked column (LeRobot 0.7's reader
-  does this);
-* ``in_memory`` (the floor): the same sample gathered from one torch tensor per column, loaded
-  once. Both references are checked to return the same tensors as LeRobot's reader before
-  they are timed;
+  >= 4.4 then formats every column of those rows, so the 8-row action window converts 8 point
+  clouds it throws away.
+
+Both other readers are checked to return exactly LeRobot's own samples before they are timed.
+
 * ``preprocess``: KADP's saved preprocessor pipeline on a collated batch (lerobot-train counts
   it in ``data_s`` too);
 * ``update``: one KADP training step on that batch (forward, backward, clipping, the preset's
@@ -36,6 +38,7 @@ import numpy as np
 import torch
 
 from lerobot_kadp.benchmarks.timing import summarize_ms, time_each, time_interleaved
+from lerobot_kadp.in_memory_dataset import install, read_sample, reads_from_memory, same_sample, shipped_get_item
 
 TARGET_LOADING_SHARE = 0.10
 """Data loading at most 10% of the update time (the training-throughput target)."""
@@ -58,7 +61,6 @@ class ColumnViewReader:
         self._reader = reader
         self._hf = reader.hf_dataset
         self._views = {key: self._hf.select_columns(key) for key in (reader.delta_indices or {})}
-        self._tasks = dataset.meta.tasks
 
     @property
     def delta_indices(self) -> dict[str, list[int]]:
@@ -66,58 +68,25 @@ class ColumnViewReader:
         return dict(self._reader.delta_indices or {})
 
     def __getitem__(self, idx: int) -> dict[str, Any]:
-        item = self._row(idx)
-        if self._reader.delta_indices is not None:
-            query, padding = self._reader._get_query_indices(item["index"].item(), item["episode_index"].item())
-            to_relative = self._reader._absolute_to_relative_idx
-            item.update(padding)
-            for key, absolute in query.items():
-                rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
-                item[key] = self._window(key, rows)
-        item["task"] = self._tasks.iloc[item["task_index"].item()].name
-        return item
+        return read_sample(self._reader, self, idx)
 
-    def _row(self, idx: int) -> dict[str, Any]:
+    def row(self, idx: int) -> dict[str, Any]:
         """Every column of frame ``idx`` (relative index), as tensors."""
         return dict(self._hf[idx])
 
-    def _window(self, key: str, rows: list[int]) -> torch.Tensor:
+    def window(self, key: str, rows: list[int]) -> torch.Tensor:
         """Column ``key`` at ``rows``, stacked: the sample's delta window."""
         return torch.stack(self._views[key][rows][key])
 
 
-class InMemoryReader(ColumnViewReader):
-    """Reads the same samples from torch tensors held in memory, one per column, indexed directly.
-
-    The floor of what reading can cost: the recordings are a few thousand frames, small
-    enough to sit in memory, and a sample is then a handful of tensor gathers.
-    """
+class ShippedReader:
+    """LeRobot's own ``DatasetReader.get_item``, as lerobot-train reads without this plugin."""
 
     def __init__(self, dataset) -> None:
-        super().__init__(dataset)
-        columns = [name for name in self._hf.column_names if name != "task"]
-        table = self._hf.with_format("torch", columns=columns)[:]
-        self._columns = {name: table[name] for name in columns}
+        self._reader = dataset._ensure_reader()
 
-    def _row(self, idx: int) -> dict[str, Any]:
-        return {name: column[idx] for name, column in self._columns.items()}
-
-    def _window(self, key: str, rows: list[int]) -> torch.Tensor:
-        return self._columns[key][rows]
-
-
-def same_sample(first: dict[str, Any], second: dict[str, Any]) -> bool:
-    """Whether two samples hold the same keys and equal values (tensors exactly)."""
-    if first.keys() != second.keys():
-        return False
-    for key, value in first.items():
-        other = second[key]
-        if isinstance(value, torch.Tensor):
-            if not (isinstance(other, torch.Tensor) and value.shape == other.shape and torch.equal(value, other)):
-                return False
-        elif value != other:
-            return False
-    return True
+    def __getitem__(self, idx: int) -> dict[str, Any]:
+        return shipped_get_item(self._reader, idx)
 
 
 def open_training_dataset(repo_id: str, root: str | None, config):
@@ -151,20 +120,21 @@ def run_data_loading_benchmark(
     started = time.perf_counter()
     config = KADPConfig(device="cpu", robot=robot)
     dataset = open_training_dataset(repo_id, root, config)
-    views = ColumnViewReader(dataset)
-    memory = InMemoryReader(dataset)
+    shipped, views = ShippedReader(dataset), ColumnViewReader(dataset)
     delta_indices = views.delta_indices
+    install()
     rng = np.random.default_rng(seed)
     indices = [int(i) for i in rng.integers(0, len(dataset), size=max(samples, warmup + 1))]
     for index in indices[:warmup]:
-        dataset[index], views[index], memory[index]  # noqa: B018  (warm the caches of all three)
-    for name, reference in (("column-view", views), ("in-memory", memory)):
-        mismatched = [i for i in indices[:20] if not same_sample(dataset[i], reference[i])]
+        shipped[index], views[index], dataset[index]  # noqa: B018  (warm the caches of all three)
+    in_memory = reads_from_memory(dataset._ensure_reader())
+    for name, reference in (("column-view", views), ("in-memory", dataset)):
+        mismatched = [i for i in indices[:20] if not same_sample(shipped[i], reference[i])]
         if mismatched:
-            raise RuntimeError(f"the {name} reference differs from LeRobotDataset at indices {mismatched}")
+            raise RuntimeError(f"the {name} reader differs from LeRobot's own at indices {mismatched}")
     calls = [(i,) for i in indices[:samples]]
-    reader_s, views_s = time_interleaved(dataset.__getitem__, views.__getitem__, calls)
-    memory_s = time_each(memory.__getitem__, calls)
+    reader_s, memory_s = time_interleaved(shipped.__getitem__, dataset.__getitem__, calls)
+    views_s = time_each(views.__getitem__, calls)
 
     torch.manual_seed(seed)
     policy = make_policy(config, ds_meta=dataset.meta)
@@ -186,8 +156,8 @@ def run_data_loading_benchmark(
     update_s = time_each(bench.train_step, [(warmup + i,) for i in range(steps)])
 
     per_sample = {
-        "lerobot_reader": summarize_ms(reader_s), "column_views": summarize_ms(views_s),
-        "in_memory": summarize_ms(memory_s),
+        "lerobot_reader": summarize_ms(reader_s), "in_memory": summarize_ms(memory_s),
+        "column_views": summarize_ms(views_s),
     }
     preprocess = summarize_ms(preprocess_s)
     update = summarize_ms(update_s)
@@ -202,8 +172,10 @@ def run_data_loading_benchmark(
             "samples": samples, "steps": steps, "warmup": warmup, "seed": seed, "threads": torch.get_num_threads(),
             "delta_keys": sorted(delta_indices),
             "delta_rows_per_sample": sum(len(v) for v in delta_indices.values()),
+            "in_memory_reading_active": in_memory,
         },
         "per_sample": per_sample,
+        "reader_vs_in_memory": per_sample["lerobot_reader"]["median_ms"] / per_sample["in_memory"]["median_ms"],
         "reader_vs_views": per_sample["lerobot_reader"]["median_ms"] / per_sample["column_views"]["median_ms"],
         "preprocess_per_batch": preprocess,
         "update_per_batch": update,
@@ -236,6 +208,8 @@ def format_data_loading_table(figures: dict) -> str:
     lines += [
         "",
         f"KADP preprocess {pre:.1f} ms / batch; update {update:.1f} ms / batch; "
-        f"LeRobot's reader / column views: {figures['reader_vs_views']:.1f}x",
+        f"LeRobot's reader / in memory: {figures['reader_vs_in_memory']:.1f}x, "
+        f"/ column views: {figures['reader_vs_views']:.1f}x; in-memory reading "
+        f"{'active' if s['in_memory_reading_active'] else 'NOT active (LeRobot path)'}",
     ]
     return "\n".join(lines)

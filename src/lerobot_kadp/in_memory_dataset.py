@@ -1,0 +1,205 @@
+"""Serve small tabular LeRobot datasets from memory inside lerobot-train (LeRobot 0.6).
+
+Why this exists: LeRobot 0.6's ``DatasetReader`` sets a custom transform on its Hugging Face
+table, and with ``datasets`` >= 4.4 every delta-timestamp query ``hf_dataset[key][rows]`` then
+formats *every* column of those rows. On a point-cloud recording a KADP sample (2 observation
+frames, 8 actions) converts 13 clouds to read 2, and reading a batch of 16 cost more CPU than
+the update that used it (29 ms per sample, 1.15x the update on 2 cores;
+``examples/results/training_throughput.md``). LeRobot fixed the query upstream after 0.6
+(huggingface/lerobot pull request 4314), and the project targets 0.6.
+
+What it does: :func:`install` (called when LeRobot's plugin discovery imports
+``lerobot_policy_kadp``) wraps ``DatasetReader.get_item``. For a reader whose table is
+tabular (no image, video or depth features, no image transforms) and small (its Arrow table
+under ``KADP_IN_MEMORY_DATASET_MAX_MB``, default 1024; 0 turns this off), the first read
+loads every column once as a torch tensor and later samples are gathered from them. The
+sample is LeRobot's own: the same keys, the same padding masks (from the reader's own
+``_get_query_indices``), the same values. Before it is used, a reader's memory copy is checked
+against LeRobot's reading on the first, middle and last frame; on any difference it logs a
+warning and that reader keeps LeRobot's path. Datasets with cameras, large datasets and other
+LeRobot versions always keep LeRobot's path. Samples being identical, other policies that
+train on a tabular dataset in the same process only read faster.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import operator
+import os
+from typing import Any, Callable, Protocol
+
+import torch
+
+MAX_MB_ENV = "KADP_IN_MEMORY_DATASET_MAX_MB"
+"""Environment variable: the largest Arrow table (MB) held in memory per reader; 0 turns it off."""
+
+DEFAULT_MAX_MB = 1024
+
+_SUPPORTED_LEROBOT = "0.6."
+"""The LeRobot release line whose reader this wraps (0.7 reads per-key column views itself)."""
+
+_CACHE_ATTRIBUTE = "_kadp_in_memory"
+
+logger = logging.getLogger(__name__)
+
+
+class SampleSource(Protocol):
+    """Where a sample's columns come from: one frame's row, and one column at several rows."""
+
+    def row(self, idx: int) -> dict[str, Any]: ...
+
+    def window(self, key: str, rows: list[int]) -> torch.Tensor: ...
+
+
+class InMemoryColumns:
+    """Every column of a Hugging Face table (except the task string) as one torch tensor each."""
+
+    def __init__(self, hf_dataset) -> None:
+        names = [name for name in hf_dataset.column_names if name != "task"]
+        table = hf_dataset.with_format("torch", columns=names)[:]
+        self.columns: dict[str, torch.Tensor] = {name: table[name] for name in names}
+
+    def row(self, idx: int) -> dict[str, Any]:
+        # Clones: a caller that edits its sample in place must not edit the table.
+        return {name: column[idx].clone() for name, column in self.columns.items()}
+
+    def window(self, key: str, rows: list[int]) -> torch.Tensor:
+        return self.columns[key][rows]
+
+
+def read_sample(reader, source: SampleSource, idx: int) -> dict[str, Any]:
+    """The sample LeRobot 0.6's ``DatasetReader.get_item`` returns for a tabular dataset.
+
+    ``idx`` is relative to the (possibly episode-filtered) table, as in LeRobot; the delta
+    windows and their ``*_is_pad`` masks come from the reader's own ``_get_query_indices``.
+    """
+    item = source.row(idx)
+    if reader.delta_indices is not None:
+        query, padding = reader._get_query_indices(item["index"].item(), item["episode_index"].item())
+        to_relative = reader._absolute_to_relative_idx
+        item.update(padding)
+        for key, absolute in query.items():
+            rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
+            item[key] = source.window(key, rows)
+    item["task"] = reader._meta.tasks.iloc[item["task_index"].item()].name
+    return item
+
+
+def same_sample(first: dict[str, Any], second: dict[str, Any]) -> bool:
+    """Whether two samples hold the same keys and equal values (tensors exactly, dtype included)."""
+    if first.keys() != second.keys():
+        return False
+    for key, value in first.items():
+        other = second[key]
+        if isinstance(value, torch.Tensor):
+            if not (
+                isinstance(other, torch.Tensor)
+                and value.dtype == other.dtype
+                and value.shape == other.shape
+                and torch.equal(value, other)
+            ):
+                return False
+        elif value != other:
+            return False
+    return True
+
+
+def max_table_bytes() -> int:
+    """The cap from ``KADP_IN_MEMORY_DATASET_MAX_MB``; ValueError names the variable if it is not a number."""
+    raw = os.environ.get(MAX_MB_ENV, str(DEFAULT_MAX_MB))
+    try:
+        megabytes = float(raw)
+    except ValueError:
+        raise ValueError(f"{MAX_MB_ENV} must be a number of megabytes (0 turns in-memory reading off), got {raw!r}")
+    return int(max(megabytes, 0.0) * 1024 * 1024)
+
+
+def ineligibility(reader) -> str | None:
+    """Why ``reader`` must keep LeRobot's own path, or None if its table can be read from memory."""
+    meta = reader._meta
+    if reader.hf_dataset is None:
+        return "its table is not loaded"
+    if meta.video_keys or meta.camera_keys or meta.depth_keys:
+        return "it has camera features"
+    if getattr(reader, "_image_transforms", None) is not None:
+        return "it has image transforms"
+    cap = max_table_bytes()
+    size = reader.hf_dataset.data.nbytes
+    if size > cap:
+        return f"its table ({size / 2**20:.0f} MB) is over {MAX_MB_ENV}={cap / 2**20:.0f}"
+    return None
+
+
+def _memory_for(reader, shipped_get_item: Callable) -> InMemoryColumns | None:
+    """The reader's memory copy, built and checked on first use; None to keep LeRobot's path.
+
+    Cached per loaded table: a reader whose table is reloaded (a dataset recorded further)
+    builds a new copy.
+    """
+    cached = getattr(reader, _CACHE_ATTRIBUTE, None)
+    if cached is not None and cached[0] is reader.hf_dataset:
+        return cached[1]
+    memory = None
+    reason = ineligibility(reader)
+    if reason is None:
+        try:
+            memory = InMemoryColumns(reader.hf_dataset)
+            last = len(reader.hf_dataset) - 1
+            for idx in sorted({0, last // 2, last}):
+                if not same_sample(shipped_get_item(reader, idx), read_sample(reader, memory, idx)):
+                    raise RuntimeError(f"frame {idx} differs from LeRobot's reading")
+        except Exception as error:  # any surprise keeps LeRobot's own, slower, path
+            logger.warning("lerobot_kadp: reading %s through LeRobot's reader: in-memory reading failed (%s)",
+                           reader._meta.repo_id, error)
+            memory = None
+        else:
+            logger.info("lerobot_kadp: reading %s (%d frames, %.1f MB) from memory",
+                        reader._meta.repo_id, last + 1, reader.hf_dataset.data.nbytes / 2**20)
+    setattr(reader, _CACHE_ATTRIBUTE, (reader.hf_dataset, memory))
+    return memory
+
+
+def reads_from_memory(reader) -> bool:
+    """Whether ``reader``'s samples have been served from memory (after its first read)."""
+    cached = getattr(reader, _CACHE_ATTRIBUTE, None)
+    return cached is not None and cached[0] is reader.hf_dataset and cached[1] is not None
+
+
+def shipped_get_item(reader, idx: int) -> dict[str, Any]:
+    """LeRobot's own ``DatasetReader.get_item``, whether or not :func:`install` wrapped it."""
+    from lerobot.datasets.dataset_reader import DatasetReader
+
+    get_item = DatasetReader.get_item
+    return getattr(get_item, "__wrapped__", get_item)(reader, idx)
+
+
+def install() -> bool:
+    """Wrap LeRobot 0.6's ``DatasetReader.get_item``; returns whether the wrapper is in place.
+
+    Idempotent. A no-op (False) on other LeRobot versions or if the reader's methods moved.
+    """
+    try:
+        import lerobot
+        from lerobot.datasets.dataset_reader import DatasetReader
+    except ImportError:
+        return False
+    original = DatasetReader.get_item
+    if getattr(original, "__wrapped__", None) is not None:
+        return True
+    if not lerobot.__version__.startswith(_SUPPORTED_LEROBOT) or not hasattr(DatasetReader, "_get_query_indices"):
+        return False
+
+    @functools.wraps(original)
+    def get_item(self, idx):
+        try:
+            position = operator.index(idx)  # an int, a NumPy integer or a 0-d integer tensor
+        except TypeError:
+            return original(self, idx)
+        memory = _memory_for(self, original)
+        if memory is None:
+            return original(self, idx)
+        return read_sample(self, memory, position)
+
+    DatasetReader.get_item = get_item
+    return True
