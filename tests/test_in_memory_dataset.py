@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from test_collect_and_env_config import collect
 
 import lerobot_policy_kadp  # noqa: F401  (installs the in-memory reading, as lerobot-train's discovery does)
@@ -106,3 +107,19 @@ def test_a_dataset_with_a_camera_keeps_lerobots_path(tmp_path):
     assert not reads_from_memory(reader)
     assert sample["observation.image"].shape == (3, 8, 8)
     assert sample["action"].tolist() == [[1.0, -1.0], [2.0, -2.0]]
+
+
+def test_lerobots_default_spawned_workers_read_from_memory_too(recording):
+    """lerobot-train's workers start by ``spawn`` and never import the plugin themselves."""
+    from torch.utils.data import DataLoader
+    from worker_probe import collate_reporting_the_worker
+
+    dataset = open_training_dataset("local/test_pick", str(recording), KADPConfig(device="cpu"))
+    loader = DataLoader(dataset, batch_size=4, num_workers=1, multiprocessing_context="spawn",
+                        collate_fn=collate_reporting_the_worker)
+    first = next(iter(loader))
+    assert not bool(first["plugin_imported"]), "the probe must not import the plugin itself"
+    assert bool(first["reads_from_memory"])
+    shipped = [shipped_get_item(dataset._ensure_reader(), i) for i in range(4)]
+    for key in ("action", "observation.pointcloud", "action_is_pad", "index"):
+        assert torch.equal(first["batch"][key], torch.stack([s[key] for s in shipped])), key

@@ -174,14 +174,43 @@ def shipped_get_item(reader, idx: int) -> dict[str, Any]:
     return getattr(get_item, "__wrapped__", get_item)(reader, idx)
 
 
+def _install_then_rebuild(rebuild: Callable, args: tuple):
+    """Unpickling hook: install the wrapper in this process, then rebuild the object as pickle would."""
+    install()
+    return rebuild(*args)
+
+
+def _carry_install_through_pickling(dataset_class) -> None:
+    """Make every unpickled ``dataset_class`` install the wrapper in its new process first.
+
+    lerobot-train's DataLoader workers start by ``spawn`` (LeRobot's default
+    ``dataloader_multiprocessing_context``): they import LeRobot but not this plugin, and get the
+    dataset by unpickling it. The object's own pickled form is kept; only its rebuild step is
+    routed through :func:`_install_then_rebuild`.
+    """
+    default_reduce = dataset_class.__reduce_ex__
+
+    def __reduce_ex__(self, protocol):
+        rebuilt = default_reduce(self, protocol)
+        if isinstance(rebuilt, str):  # a global: nothing to rebuild
+            return rebuilt
+        return (_install_then_rebuild, (rebuilt[0], rebuilt[1]), *rebuilt[2:])
+
+    __reduce_ex__._kadp_carries_install = True
+    dataset_class.__reduce_ex__ = __reduce_ex__
+
+
 def install() -> bool:
     """Wrap LeRobot 0.6's ``DatasetReader.get_item``; returns whether the wrapper is in place.
 
-    Idempotent. A no-op (False) on other LeRobot versions or if the reader's methods moved.
+    Also makes pickled ``LeRobotDataset`` objects install it in the process that unpickles them
+    (DataLoader workers). Idempotent. A no-op (False) on other LeRobot versions or if the
+    reader's methods moved.
     """
     try:
         import lerobot
         from lerobot.datasets.dataset_reader import DatasetReader
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
     except ImportError:
         return False
     original = DatasetReader.get_item
@@ -189,6 +218,8 @@ def install() -> bool:
         return True
     if not lerobot.__version__.startswith(_SUPPORTED_LEROBOT) or not hasattr(DatasetReader, "_get_query_indices"):
         return False
+    if not getattr(LeRobotDataset.__reduce_ex__, "_kadp_carries_install", False):
+        _carry_install_through_pickling(LeRobotDataset)
 
     @functools.wraps(original)
     def get_item(self, idx):
