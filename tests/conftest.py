@@ -1,5 +1,6 @@
-"""Shared fixtures: kinematics objects are built once per test session (about 1 s each), and a
-calibration folder for LeRobot's devices (kadp_sim, kadp_expert), kept out of HOME."""
+"""Shared fixtures: kinematics objects are built once per test session (about 1 s each), a
+calibration folder for LeRobot's devices (kadp_sim, kadp_expert), kept out of HOME, and one
+two-episode PickCube recording that the data-reading tests share (read only)."""
 
 from __future__ import annotations
 
@@ -18,3 +19,14 @@ def panda() -> RobotKinematics:
 @pytest.fixture(scope="module")
 def calibration_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("calibration")  # LeRobot's devices make one on construction
+
+
+@pytest.fixture(scope="session")
+def pick_recording(tmp_path_factory) -> Path:
+    """A two-episode PickCube-v0 recording (128 points) made by the real kadp-collect; read only."""
+    from test_collect_and_env_config import collect
+
+    root = tmp_path_factory.mktemp("pick_recording") / "pick"
+    done = collect(root, "--episodes", "2")
+    assert done.returncode == 0, done.stderr
+    return root

@@ -11,7 +11,6 @@ import math
 
 import pytest
 from test_cli import run, script
-from test_collect_and_env_config import collect
 
 from lerobot_kadp.benchmarks.data_loading import ColumnViewReader, ShippedReader, open_training_dataset
 from lerobot_kadp.in_memory_dataset import same_sample
@@ -19,12 +18,9 @@ from lerobot_kadp.in_memory_dataset import same_sample
 TINY = ("--samples", "6", "--steps", "2", "--warmup", "1", "--batch-size", "2")
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    root = tmp_path_factory.mktemp("data") / "pick"
-    done = collect(root, "--episodes", "2")
-    assert done.returncode == 0, done.stderr
-    return root
+@pytest.fixture
+def recording(pick_recording):
+    return pick_recording
 
 
 def test_the_column_view_reference_returns_lerobots_samples_with_the_policys_windows(recording):

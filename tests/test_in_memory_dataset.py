@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_collect_and_env_config import collect
 
 import lerobot_policy_kadp  # noqa: F401  (installs the in-memory reading, as lerobot-train's discovery does)
 from lerobot_kadp.benchmarks.data_loading import open_training_dataset
@@ -25,12 +24,9 @@ from lerobot_kadp.in_memory_dataset import (
 )
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    root = tmp_path_factory.mktemp("data") / "pick"
-    done = collect(root, "--episodes", "2")
-    assert done.returncode == 0, done.stderr
-    return root
+@pytest.fixture
+def recording(pick_recording):
+    return pick_recording
 
 
 def test_every_frame_is_lerobots_own_sample_with_the_policys_windows(recording):
