@@ -111,7 +111,9 @@ def max_table_bytes() -> int:
     try:
         megabytes = float(raw)
     except ValueError:
-        raise ValueError(f"{MAX_MB_ENV} must be a number of megabytes (0 turns in-memory reading off), got {raw!r}")
+        raise ValueError(
+            f"{MAX_MB_ENV} must be a number of megabytes (0 turns in-memory reading off), got {raw!r}"
+        ) from None
     return int(max(megabytes, 0.0) * 1024 * 1024)
 
 
