@@ -140,12 +140,29 @@ def _mean_std(values: list[float]) -> str:
     return f"{statistics.mean(values):.0f} ± {statistics.stdev(values):.0f}"
 
 
+def _chunk_metric(runs: list[dict], name: str) -> list[float]:
+    """One chunk metric of every run that logged it (older runs and joint-space ones may not)."""
+    return [m[name] for r in runs if (m := r.get("chunk_metrics") or {}) and m.get(name) is not None]
+
+
+def _mean_or_dash(values: list[float]) -> str:
+    return f"{statistics.mean(values):.3g}" if values else "-"
+
+
 def results_table(results: list[dict]) -> str:
-    """Markdown: one row per task and variant, success mean ± std over training seeds, the paper beside."""
+    """Markdown: one row per task and variant, success mean ± std over training seeds, the paper beside.
+
+    Two IK errors, because the paper's ablation turns on their difference: *commanded* is the
+    mean per-node distance between the nodes a chunk commands and FK of the joints the IK found
+    for them (the paper's "IK error": near zero with kinematic constraints, whose nodes are
+    FK of joints by construction); *prediction* is the same for the network's raw last
+    prediction, which is what the constraints correct.
+    """
     lines = [
-        "| task | variant | success % (mean ± std) | seeds | per seed | eval episodes | IK error mm (prediction) "
-        "| episodes with arm-scene contact | chunk s | train samples/s | paper (real robot) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | variant | success % (mean ± std) | seeds | per seed | eval episodes | IK error mm (commanded) "
+        "| IK error mm (prediction) | episodes with arm-scene contact | chunk s | train samples/s "
+        "| paper (real robot) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     by_cell: dict[tuple[str, str], list[dict]] = {}
     for result in results:
@@ -154,8 +171,8 @@ def results_table(results: list[dict]) -> str:
     for (task, variant), runs in sorted(by_cell.items(), key=lambda item: (item[0][0], order.get(item[0][1], 99))):
         runs.sort(key=lambda r: r["train_seed"])
         success = [float(r["success_rate_percent"]) for r in runs]
-        errors = [m["prediction_ik_error_mm_mean"] for r in runs if (m := r.get("chunk_metrics") or {})
-                  and m.get("prediction_ik_error_mm_mean") is not None]
+        commanded = _chunk_metric(runs, "command_ik_error_mm_mean")
+        predicted = _chunk_metric(runs, "prediction_ik_error_mm_mean")
         chunk = [m["inference_s_per_chunk_median"] for r in runs if (m := r.get("chunk_metrics") or {})]
         speed = [r["training_samples_per_s"] for r in runs if r.get("training_samples_per_s")]
         contacts = [c for r in runs if (c := r.get("contacts"))]
@@ -165,7 +182,7 @@ def results_table(results: list[dict]) -> str:
         lines.append(
             f"| {task} | {variant} | {_mean_std(success)} | {len(runs)} | "
             f"{', '.join(f'{s:.0f}' for s in success)} | {runs[0]['eval_episodes']} | "
-            f"{f'{statistics.mean(errors):.3g}' if errors else '-'} | {touched} | "
+            f"{_mean_or_dash(commanded)} | {_mean_or_dash(predicted)} | {touched} | "
             f"{f'{statistics.median(chunk):.3f}' if chunk else '-'} | "
             f"{f'{statistics.median(speed):.0f}' if speed else '-'} | "
             f"{f'{paper[0]}/{paper[1]}' if paper else '-'} |"
