@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from lerobot_kadp.experiments import results_table
+import pytest
+
+from lerobot_kadp.experiments import results_table, seed_spread
 
 
 def _result(variant: str, seed: int, success: float, chunk_metrics: dict | None) -> dict:
@@ -43,3 +45,12 @@ def test_commanded_and_predicted_ik_errors_are_separate_columns_averaged_over_se
     # Variants follow the grid's order, not the alphabet.
     rows = [line.split("|")[2].strip() for line in table.splitlines()[2:]]
     assert rows == ["KADP", "DP3-Joint", "KADP w/o KC"]
+
+
+def test_the_spread_over_seeds_is_the_sample_standard_deviation_in_table_and_chart():
+    """Two seeds at 60% and 96%: the sample std is 25.5 points (the population std would say 18)."""
+    mean, spread = seed_spread([60.0, 96.0])
+    assert mean == 78.0 and spread == pytest.approx(25.456, abs=1e-3)
+    assert seed_spread([92.0]) == (92.0, 0.0)
+    table = results_table([_result("DP3-Joint", 1000, 60.0, None), _result("DP3-Joint", 1001, 96.0, None)])
+    assert _row(table, "DP3-Joint")[2] == "78 ± 25"

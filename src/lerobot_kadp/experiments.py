@@ -134,10 +134,19 @@ def load_results(output: Path) -> list[dict]:
     return [json.loads(path.read_text()) for path in sorted((output / "results").glob("*.json"))]
 
 
+def seed_spread(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation over a cell's training seeds (0 for one seed).
+
+    The table and the chart both quote this, so their spreads agree.
+    """
+    return statistics.mean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
 def _mean_std(values: list[float]) -> str:
     if len(values) == 1:
         return f"{values[0]:.0f}"
-    return f"{statistics.mean(values):.0f} ± {statistics.stdev(values):.0f}"
+    mean, spread = seed_spread(values)
+    return f"{mean:.0f} ± {spread:.0f}"
 
 
 def _chunk_metric(runs: list[dict], name: str) -> list[float]:
@@ -260,7 +269,7 @@ def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:
 
 
 def _success_chart(output: Path, results: list[dict]) -> Path | None:
-    """A bar chart of mean success per task and variant (PNG), with the seeds' spread as error bars."""
+    """A bar chart of mean success per task and variant (PNG), with the seeds' sample std as error bars."""
     if not results:
         return None
     import matplotlib
@@ -277,8 +286,9 @@ def _success_chart(output: Path, results: list[dict]) -> Path | None:
         means, spreads = [], []
         for task in tasks:
             values = [float(r["success_rate_percent"]) for r in results if r["experiment_task"] == task and r["variant"] == variant]
-            means.append(np.mean(values) if values else np.nan)
-            spreads.append(np.std(values) if len(values) > 1 else 0.0)
+            mean, spread = seed_spread(values) if values else (np.nan, 0.0)
+            means.append(mean)
+            spreads.append(spread)
         axes.bar(np.arange(len(tasks)) + index * width, means, width, yerr=spreads, label=variant, capsize=2)
     axes.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2, tasks, rotation=15, fontsize=8)
     axes.set_ylabel("success %")
