@@ -1,0 +1,116 @@
+"""Replay a recording's joint actions through DP3-EE's or DP3-ERJ's action space, as evaluation decodes them.
+
+The smallest experiment that tells a pose-space policy's failure apart from its action
+space's: each chunk of recorded joint targets is encoded to gripper poses (``PoseSpace.encode``)
+and decoded back by the same IK the policy's commands go through at evaluation
+(``PoseSpace.decode``, warm-started from the measured joints), then executed in the env on
+the episode's own seed. Perfect pose predictions, so whatever fails here fails because the
+pose leaves the arm's posture to the IK. Per episode it prints success for the recorded
+actions and for the round trip, the round trip's IK residual and the largest distance of its
+joints from the recorded ones.
+
+The workspace box only scales the features on the way in and out, so any box gives the same
+round trip.
+
+    python examples/pose_space_round_trip.py outputs/experiment/KitchenMicrowave-v0/data \
+        --task KitchenMicrowave-v0 --spaces ee erj --episodes 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+
+from gym_kadp import task_robot
+from lerobot_kadp.action_spaces import make_action_space
+from lerobot_kadp.configuration_kadp import KADPConfig
+from lerobot_kadp.kinematics import load_robot
+from lerobot_kadp.workspace import WorkspaceNormalizer
+
+ARM_JOINTS = 7
+
+
+def recorded_actions(root: Path) -> dict[int, np.ndarray]:
+    """Actions per episode index, in frame order, from a LeRobot dataset folder."""
+    files = sorted(glob.glob(str(root / "data" / "**" / "*.parquet"), recursive=True))
+    if not files:
+        raise FileNotFoundError(f"no parquet files under {root / 'data'}: expected a kadp-collect --root folder")
+    frames = pd.concat([pd.read_parquet(f, columns=["episode_index", "frame_index", "action"]) for f in files])
+    return {
+        int(index): np.stack(episode.sort_values("frame_index").action.values).astype(np.float32)
+        for index, episode in frames.groupby("episode_index")
+    }
+
+
+def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int) -> dict:
+    """Execute ``actions`` on ``seed``, decoding each chunk through ``space`` (None: as recorded)."""
+    observation, info = env.reset(seed=seed)
+    success, step, residuals, deviations = False, 0, [], []
+    done = False
+    while step < len(actions) and not done:
+        block = actions[step : step + chunk]
+        if space is not None:
+            features = space.encode(torch.as_tensor(block[None, :, :ARM_JOINTS]))
+            joints, residual = space.decode(features, observation["agent_pos"][:ARM_JOINTS])
+            residuals.append(float(residual[0]) * 1000.0)
+            deviations.append(float(np.abs(joints[0].numpy() - block[:, :ARM_JOINTS]).max()))
+            block = np.concatenate([joints[0].numpy(), block[:, ARM_JOINTS:]], axis=1).astype(np.float32)
+        for action in block:
+            observation, _, terminated, truncated, info = env.step(action)
+            step += 1
+            success = success or bool(info.get("is_success", False))
+            done = terminated or truncated
+            if done:
+                break
+    return {
+        "success": success,
+        "ik_mm": float(np.mean(residuals)) if residuals else 0.0,
+        "joint_dev_rad": float(np.max(deviations)) if deviations else 0.0,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("root", type=Path, help="a kadp-collect --root folder (seed of episode i is i)")
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--spaces", nargs="+", default=["ee", "erj"], choices=["ee", "erj"])
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--chunk", type=int, default=KADPConfig.n_action_steps, help="actions decoded at once")
+    args = parser.parse_args()
+
+    env = gym.make(f"gym_kadp/{args.task}", num_points=64)
+    robot = load_robot(task_robot(args.task), "node8")
+    box = WorkspaceNormalizer([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
+    spaces = {
+        name: make_action_space(name, robot, box, redundant_joint=KADPConfig.redundant_joint - 1)
+        for name in args.spaces
+    }
+    totals = {name: [] for name in ["recorded", *spaces]}
+    episodes = recorded_actions(args.root)
+    for index in sorted(episodes)[: args.episodes]:
+        row = [f"episode {index:3d}"]
+        for name, space in [("recorded", None), *spaces.items()]:
+            result = run_episode(env, episodes[index], index, space, args.chunk)
+            totals[name].append(result)
+            row.append(f"{name} {'ok ' if result['success'] else 'FAIL'}")
+            if space is not None:
+                row.append(f"(IK {result['ik_mm']:.2f} mm, joints up to {result['joint_dev_rad']:.2f} rad off)")
+        print("  ".join(row), flush=True)
+    env.close()
+    for name, results in totals.items():
+        rate = 100.0 * np.mean([r["success"] for r in results])
+        line = f"{name:>8}: {rate:5.1f}% of {len(results)}"
+        if name != "recorded":
+            deviation = np.median([r["joint_dev_rad"] for r in results])
+            line += f", median largest joint deviation {deviation:.2f} rad"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
