@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -31,6 +32,7 @@ from gym_kadp import task_robot
 from lerobot_kadp.action_spaces import make_action_space
 from lerobot_kadp.configuration_kadp import KADPConfig
 from lerobot_kadp.kinematics import load_robot
+from lerobot_kadp.recording import PROGRESS_FILE
 from lerobot_kadp.workspace import WorkspaceNormalizer
 
 ARM_JOINTS = 7
@@ -46,6 +48,24 @@ def recorded_actions(root: Path) -> dict[int, np.ndarray]:
         int(index): np.stack(episode.sort_values("frame_index").action.values).astype(np.float32)
         for index, episode in frames.groupby("episode_index")
     }
+
+
+def first_seed(root: Path) -> int:
+    """The seed of episode 0; episode i ran on it plus i when the expert kept every attempt.
+
+    The recording does not store each episode's seed, so a recording with discarded
+    attempts cannot be replayed on the right seeds and is refused.
+    """
+    progress_path = root / PROGRESS_FILE
+    if not progress_path.is_file():
+        raise FileNotFoundError(f"{progress_path} not found: expected a folder written by kadp-collect")
+    progress = json.loads(progress_path.read_text())
+    if progress["attempts"] != progress["kept"]:
+        raise ValueError(
+            f"{root} kept {progress['kept']} of {progress['attempts']} expert attempts, so its episodes' "
+            "seeds are not consecutive; record one where every attempt succeeded"
+        )
+    return int(progress["settings"]["seed_start"])
 
 
 def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int) -> dict:
@@ -77,7 +97,7 @@ def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("root", type=Path, help="a kadp-collect --root folder (seed of episode i is i)")
+    parser.add_argument("root", type=Path, help="a kadp-collect --root folder")
     parser.add_argument("--task", required=True)
     parser.add_argument("--spaces", nargs="+", default=["ee", "erj"], choices=["ee", "erj"])
     parser.add_argument("--episodes", type=int, default=20)
@@ -92,11 +112,12 @@ def main() -> None:
         for name in args.spaces
     }
     totals = {name: [] for name in ["recorded", *spaces]}
+    seed_start = first_seed(args.root)
     episodes = recorded_actions(args.root)
     for index in sorted(episodes)[: args.episodes]:
         row = [f"episode {index:3d}"]
         for name, space in [("recorded", None), *spaces.items()]:
-            result = run_episode(env, episodes[index], index, space, args.chunk)
+            result = run_episode(env, episodes[index], seed_start + index, space, args.chunk)
             totals[name].append(result)
             row.append(f"{name} {'ok ' if result['success'] else 'FAIL'}")
             if space is not None:
