@@ -35,8 +35,6 @@ from lerobot_kadp.kinematics import load_robot
 from lerobot_kadp.recording import PROGRESS_FILE
 from lerobot_kadp.workspace import WorkspaceNormalizer
 
-ARM_JOINTS = 7
-
 
 def recorded_actions(root: Path) -> dict[int, np.ndarray]:
     """Actions per episode index, in frame order, from a LeRobot dataset folder."""
@@ -68,19 +66,19 @@ def first_seed(root: Path) -> int:
     return int(progress["settings"]["seed_start"])
 
 
-def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int) -> dict:
-    """Execute ``actions`` on ``seed``, decoding each chunk through ``space`` (None: as recorded)."""
+def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, arm_joints: int) -> dict:
+    """Execute ``actions`` on ``seed``, decoding each chunk's first ``arm_joints`` through ``space`` (None: as recorded)."""
     observation, info = env.reset(seed=seed)
     success, step, residuals, deviations = False, 0, [], []
     done = False
     while step < len(actions) and not done:
         block = actions[step : step + chunk]
         if space is not None:
-            features = space.encode(torch.as_tensor(block[None, :, :ARM_JOINTS]))
-            joints, residual = space.decode(features, observation["agent_pos"][:ARM_JOINTS])
+            features = space.encode(torch.as_tensor(block[None, :, :arm_joints]))
+            joints, residual = space.decode(features, observation["agent_pos"][:arm_joints])
             residuals.append(float(residual[0]) * 1000.0)
-            deviations.append(float(np.abs(joints[0].numpy() - block[:, :ARM_JOINTS]).max()))
-            block = np.concatenate([joints[0].numpy(), block[:, ARM_JOINTS:]], axis=1).astype(np.float32)
+            deviations.append(float(np.abs(joints[0].numpy() - block[:, :arm_joints]).max()))
+            block = np.concatenate([joints[0].numpy(), block[:, arm_joints:]], axis=1).astype(np.float32)
         for action in block:
             observation, _, terminated, truncated, info = env.step(action)
             step += 1
@@ -104,7 +102,8 @@ def main() -> None:
     parser.add_argument("--chunk", type=int, default=KADPConfig.n_action_steps, help="actions decoded at once")
     args = parser.parse_args()
 
-    env = gym.make(f"gym_kadp/{args.task}", num_points=64)
+    seed_start = first_seed(args.root)
+    episodes = recorded_actions(args.root)
     robot = load_robot(task_robot(args.task), "node8")
     box = WorkspaceNormalizer([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
     spaces = {
@@ -112,12 +111,11 @@ def main() -> None:
         for name in args.spaces
     }
     totals = {name: [] for name in ["recorded", *spaces]}
-    seed_start = first_seed(args.root)
-    episodes = recorded_actions(args.root)
+    env = gym.make(f"gym_kadp/{args.task}", num_points=64)
     for index in sorted(episodes)[: args.episodes]:
         row = [f"episode {index:3d}"]
         for name, space in [("recorded", None), *spaces.items()]:
-            result = run_episode(env, episodes[index], seed_start + index, space, args.chunk)
+            result = run_episode(env, episodes[index], seed_start + index, space, args.chunk, robot.num_joints)
             totals[name].append(result)
             row.append(f"{name} {'ok ' if result['success'] else 'FAIL'}")
             if space is not None:
