@@ -162,18 +162,29 @@ def test_joined_moves_keep_their_path_and_duration_but_stop_only_at_the_ends():
     assert speeds(joined)[2:-2].min() > 0.05 * speeds(joined).max()  # it slows down only at the ends
 
 
-def test_expert_carries_the_cube_in_one_motion_from_the_lift_to_the_release():
-    """The arm stands still only at the lift's end and for the release, never between
-    the swing, the descent and the insertion (a policy stalled where it did)."""
+def still_runs(joint_targets: np.ndarray) -> list[tuple[int, int]]:
+    """(first step, length) of each run of steps at which the joint targets do not move."""
+    still = np.abs(np.diff(joint_targets, axis=0)).max(axis=1) < 1e-4
+    edges = np.flatnonzero(np.diff(np.r_[0, still.astype(int), 0])).reshape(-1, 2)
+    return [(int(start), int(end - start)) for start, end in edges]
+
+
+def test_expert_stands_still_only_where_the_gripper_acts():
+    """Still only to close the fingers on the cube and to let it go: never on the way to the
+    cube, never between the lift, the swing, the descent and the insertion. A policy stalled
+    wherever the arm stood still with nothing else in view changing."""
     environment = make_env()
     try:
         record = run_episode(environment, PutCubeInCabinetExpert(), 3, finish_plan=True)
         actions = np.asarray(record.actions)
         closed = np.flatnonzero(actions[:, 7] > 0.5)
-        carrying = actions[closed[0] : closed[-1] + 1, :7]
-        still = np.abs(np.diff(carrying, axis=0)).max(axis=1) < 1e-4
-        runs = np.diff(np.flatnonzero(np.diff(np.r_[0, still.astype(int), 0])).reshape(-1, 2), axis=1).ravel()
-        assert len(runs) <= 3, f"stops while carrying: {runs}"  # grasp hold, lift end, before the release
+        approach = still_runs(actions[: closed[0] + 1, :7])
+        assert len(approach) == 1, f"stops on the way to the cube: {approach}"
+        (start, length), = approach
+        assert start + length == closed[0] and length <= 2  # only arrived, right before closing
+        carrying = still_runs(actions[closed[0] : closed[-1] + 1, :7])
+        assert len(carrying) == 2, f"stops while carrying: {carrying}"  # closing, before the release
+        assert carrying[0][0] == 0 and carrying[0][1] < 4  # the lift starts once the fingers closed
         assert record.success
     finally:
         environment.close()

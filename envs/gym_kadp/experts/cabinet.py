@@ -38,6 +38,9 @@ RELEASE_DROP = 0.022
 """How far above the cabinet floor the cube is let go: the palm then clears the floor."""
 BACK_MARGIN = 0.025
 """Gap left between the cube and the cabinet's back wall."""
+FINGER_CLOSING_STEPS = 4
+"""Steps the arm waits with the gripper commanded closed: the measured opening settles on the
+cube after 3, so the arm is never still with an unchanging observation before the lift."""
 
 
 def grasp_yaw(cube_yaw: float) -> float:
@@ -56,22 +59,25 @@ class PutCubeInCabinetExpert(ScriptedExpert):
         level = forward_rotation(0.0)
         home = env.joint_positions
 
-        # Grasp from above and lift, with the ordinary wrist.
+        # Grasp from above, with the ordinary wrist: over the cube and straight down, in one
+        # motion; the fingers close as soon as the arm is still, and the lift starts as soon
+        # as they have closed. Wherever the arm stands still while nothing else in the
+        # observation changes, a policy cannot tell when to go on, and it stalled there.
         q_above = planner.solve_pose(cube + [0.0, 0.0, PREGRASP_HEIGHT], down, home, posture=home)
-        q = plan.add(planner.joint_move(home, q_above, minimum_seconds=1.5), GRIPPER_OPEN_COMMAND)
+        approach = planner.joint_move(home, q_above, minimum_seconds=1.5)
         grasp = np.array([cube[0], cube[1], CUBE_HALF_SIZE + SITE_ABOVE_GRASP])
-        q = plan.add(planner.linear_move(q, grasp, down, seconds=1.2, posture=q_above), GRIPPER_OPEN_COMMAND)
-        q = plan.hold(q, 3, GRIPPER_OPEN_COMMAND)
-        q = plan.hold(q, 6, GRIPPER_CLOSE_COMMAND)
-        lift = np.array([cube[0], cube[1], LIFT_TO])
-        q = plan.add(planner.linear_move(q, lift, down, seconds=1.2, posture=q_above), GRIPPER_CLOSE_COMMAND)
+        descent_to_cube = planner.linear_move(q_above, grasp, down, seconds=1.2, posture=q_above)
+        q = plan.add(retime_without_stops(home, [approach, descent_to_cube]), GRIPPER_OPEN_COMMAND)
+        q = plan.hold(q, 1, GRIPPER_OPEN_COMMAND)
+        q = plan.hold(q, FINGER_CLOSING_STEPS, GRIPPER_CLOSE_COMMAND)
+        lift = planner.linear_move(q, np.array([cube[0], cube[1], LIFT_TO]), down, seconds=1.2, posture=q_above)
 
         # Swing to the flipped wrist, high up, then come down in front of the opening.
         # The held cube's centre is SITE_ABOVE_GRASP ahead of the site once level.
         carry_z = cabinet.floor_z + CUBE_HALF_SIZE + RELEASE_DROP
         high = np.array([SWING_TO[0], cabinet.center_y, SWING_TO[1]])
         q_high = planner.solve_pose(high, level, INSERT_POSTURE, posture=INSERT_POSTURE)
-        swing = planner.joint_move(q, q_high, minimum_seconds=3.0)
+        swing = planner.joint_move(lift[-1], q_high, minimum_seconds=3.0)
         front = np.array([APPROACH_X, cabinet.center_y, carry_z])
         descent = planner.linear_move(q_high, front, level, seconds=1.5, posture=INSERT_POSTURE)
         q_front = descent[-1]
@@ -80,9 +86,10 @@ class PutCubeInCabinetExpert(ScriptedExpert):
         place_x = cabinet.back_x - CUBE_HALF_SIZE - BACK_MARGIN - SITE_ABOVE_GRASP
         inside = np.array([place_x, cabinet.center_y, carry_z])
         insertion = planner.linear_move(q_front, inside, level, seconds=2.0, posture=INSERT_POSTURE)
-        # Swing, descent and insertion as ONE motion: a policy that saw the arm stand still
-        # between two of them (the arm at rest looks the same arriving and leaving) stalled there.
-        q = plan.add(retime_without_stops(q, [swing, descent, insertion]), GRIPPER_CLOSE_COMMAND)
+        # Lift, swing, descent and insertion as ONE motion: a policy that saw the arm stand
+        # still between two of them (the arm at rest looks the same arriving and leaving)
+        # stalled there, the cube in the air.
+        q = plan.add(retime_without_stops(q, [lift, swing, descent, insertion]), GRIPPER_CLOSE_COMMAND)
         q = plan.hold(q, 2, GRIPPER_CLOSE_COMMAND)
         q = plan.hold(q, 6, GRIPPER_OPEN_COMMAND)
         q = plan.add(planner.linear_move(q, front, level, seconds=1.5, posture=q_front), GRIPPER_OPEN_COMMAND)

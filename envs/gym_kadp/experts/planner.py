@@ -43,21 +43,43 @@ def minimum_jerk(q_from: np.ndarray, q_to: np.ndarray, steps: int) -> np.ndarray
     return q_from + s[:, None] * (q_to - q_from)
 
 
-def retime_without_stops(q_from: np.ndarray, paths: list[np.ndarray]) -> np.ndarray:
-    """The joint paths one after another, re-timed by ONE min-jerk law over their joint-space length.
+def smooth_trapezoid(steps: int, ramp_steps: int) -> np.ndarray:
+    """Share of a path covered after each of ``steps`` control steps, starting and ending at rest.
+
+    The speed rises along a smoothstep (zero acceleration at both ends of the ramp) over
+    ``ramp_steps`` steps, cruises, and falls the same way. Unlike one min-jerk law over a long
+    path, whose first and last tenth barely move, the arm is under way within a few steps:
+    a policy watching it can tell it is leaving.
+    """
+    ramp = min(ramp_steps, steps // 2)
+    tau = np.arange(1, steps + 1, dtype=float)
+    if ramp == 0:
+        return tau / steps
+
+    def rising(t: np.ndarray) -> np.ndarray:  # path covered (in cruise-speed steps) t steps into a ramp
+        x = np.clip(t / ramp, 0.0, 1.0)
+        return ramp * (x**3 - x**4 / 2) + np.maximum(t - ramp, 0.0)
+
+    total = steps - ramp
+    covered = np.where(tau <= steps / 2, rising(tau), total - rising(steps - tau))
+    return covered / total
+
+
+def retime_without_stops(q_from: np.ndarray, paths: list[np.ndarray], ramp_steps: int = 6) -> np.ndarray:
+    """The joint paths one after another, re-timed as ONE motion along their joint-space length.
 
     Each planned move starts and ends at rest. Where two of them meet the arm is still for
     a few control steps, and a policy that sees the arm standing there cannot tell arriving
     from leaving: it can stay put for good. Re-timing the joined path keeps its geometry
     (it passes the same waypoints, interpolated along the polyline) and its duration, but
-    the arm is at rest only at the two ends. Its average speed along the path is the
-    length-weighted average of the separate moves', so it is no faster than the fastest.
+    the arm is at rest only at the two ends, and it speeds up and slows down within
+    ``ramp_steps`` of them (:func:`smooth_trapezoid`). Its cruising speed is the
+    length-weighted average of the separate moves' speeds, about 1.1x at most, so it is
+    slower than the fastest move's min-jerk peak (1.875x its average).
     """
     waypoints = np.concatenate([np.asarray(q_from, dtype=float)[None], *[np.atleast_2d(p) for p in paths]])
     lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
-    steps = len(waypoints) - 1
-    t = np.arange(1, steps + 1) / steps
-    arc = lengths[-1] * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    arc = lengths[-1] * smooth_trapezoid(len(waypoints) - 1, ramp_steps)
     return np.column_stack([np.interp(arc, lengths, waypoints[:, j]) for j in range(waypoints.shape[1])])
 
 
