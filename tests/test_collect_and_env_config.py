@@ -85,6 +85,25 @@ def test_a_recording_is_not_topped_up_with_another_point_sampling(tmp_path):
     assert again["episodes_kept"] == 2
 
 
+def test_a_recording_of_an_older_expert_is_not_topped_up(tmp_path):
+    """Demonstrations of a changed plan must not be mixed into a recording of the old one."""
+    from gym_kadp.experts.registry import make_expert
+
+    from lerobot_kadp.recording import RecordingError, record
+
+    class RevisedExpert(type(make_expert("PickCube-v0"))):
+        revision = 7
+
+    root = tmp_path / "pick"
+    small = {"pointcloud_resolution": (16, 16), "pointcloud_cameras": ("front",)}
+    record("PickCube-v0", 1, root, "local/test_revision", num_points=64, progress=False, env_kwargs=small)
+    assert json.loads((root / "kadp_collect.json").read_text())["settings"]["expert_revision"] == 1
+    with pytest.raises(RecordingError, match="revision 1 of the PickCube-v0 expert, which is now at revision 7"):
+        record("PickCube-v0", 2, root, "local/test_revision", num_points=64, progress=False, resume=True,
+               env_kwargs=small, expert=RevisedExpert())
+    assert json.loads((root / "kadp_collect.json").read_text())["kept"] == 1
+
+
 def test_collect_never_overwrites_and_resumes(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

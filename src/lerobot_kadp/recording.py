@@ -44,6 +44,9 @@ class RecordingSettings:
     object_point_share: float = 0.0
     """The cloud's share on the manipulated objects: a recording made with another share
     (another version of the task's default) must not be topped up with this one."""
+    expert_revision: int = 1
+    """The scripted expert's ``revision``: demonstrations of an older plan must not be mixed
+    with the new one's (recordings from before the field existed are revision 1)."""
 
 
 def dataset_features(
@@ -131,6 +134,12 @@ def open_dataset(
             raise RecordingError(f"{root} holds files but no {PROGRESS_FILE}: not a kadp-collect recording")
         # Recordings from before a setting existed were made with its default.
         recorded = {**asdict(RecordingSettings("", 0, False, "", None, 0)), **progress["settings"]}
+        if recorded["expert_revision"] != settings.expert_revision:
+            raise RecordingError(
+                f"{root} was recorded by revision {recorded['expert_revision']} of the {settings.task} "
+                f"expert, which is now at revision {settings.expert_revision}: its demonstrations differ. "
+                "Record into a new --root (nothing was changed)"
+            )
         if recorded != asdict(settings):
             raise RecordingError(
                 f"{root} was recorded with settings {recorded}, not {asdict(settings)}; "
@@ -187,7 +196,7 @@ def record(
         kwargs["placement"] = placement
     env = gym.make(f"gym_kadp/{task}", **kwargs)
     share = float(getattr(env.unwrapped, "object_point_share", 0.0))
-    settings = RecordingSettings(task, num_points, video, camera, placement, seed_start, share)
+    settings = RecordingSettings(task, num_points, video, camera, placement, seed_start, share, expert.revision)
     image_size = env.unwrapped.image_size
     try:
         dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, image_size, resume, recorded_arm(env, task))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -19,6 +20,10 @@ class ScriptedExpert:
     Subclasses implement :meth:`plan`, returning joint targets (T, 7) and gripper
     commands (T,); :meth:`act` then returns one action per step and holds the last one.
     """
+
+    revision: ClassVar[int] = 1
+    """Bumped whenever the plan changes what a demonstration shows, so that kadp-collect does
+    not top up a recording of the old plan with episodes of the new one."""
 
     def __init__(self, planner: ArmPlanner | None = None) -> None:
         self.planner = planner or ArmPlanner()

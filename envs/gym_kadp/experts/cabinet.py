@@ -52,6 +52,8 @@ def grasp_yaw(cube_yaw: float) -> float:
 class PutCubeInCabinetExpert(ScriptedExpert):
     """Top-down grasp, lift, swing to a level gripper, straight in, release, straight out."""
 
+    revision = 2  # 2: no rest before the grasp or at the lift's end
+
     def plan(self, env) -> tuple[np.ndarray, np.ndarray]:
         planner, plan = self.planner, Segment()
         cabinet, cube = env.cabinet, env.cube_position
