@@ -169,6 +169,13 @@ def still_runs(joint_targets: np.ndarray) -> list[tuple[int, int]]:
     return [(int(start), int(end - start)) for start, end in edges]
 
 
+def slowest_mid_motion(joint_targets: np.ndarray, ramp_steps: int = 6) -> float:
+    """Slowest step of a motion, away from its first and last ``ramp_steps``, over its fastest:
+    a motion made of moves that each start and end at rest nearly stops where two meet."""
+    speeds = np.linalg.norm(np.diff(joint_targets, axis=0), axis=1)
+    return float(speeds[ramp_steps:-ramp_steps].min() / speeds.max())
+
+
 def test_expert_stands_still_only_where_the_gripper_acts():
     """Still only to close the fingers on the cube and to let it go: never on the way to the
     cube, never between the lift, the swing, the descent and the insertion. A policy stalled
@@ -185,6 +192,10 @@ def test_expert_stands_still_only_where_the_gripper_acts():
         carrying = still_runs(actions[closed[0] : closed[-1] + 1, :7])
         assert len(carrying) == 2, f"stops while carrying: {carrying}"  # closing, before the release
         assert carrying[0][0] == 0 and carrying[0][1] < 4  # the lift starts once the fingers closed
+        # Nor do the moves crawl where they meet: over the cube, at the lift's end.
+        assert slowest_mid_motion(actions[: start + 1, :7]) > 0.25
+        lift_to_release = actions[closed[0] + carrying[0][1] : closed[0] + carrying[1][0] + 1, :7]
+        assert slowest_mid_motion(lift_to_release) > 0.25
         assert record.success
     finally:
         environment.close()
