@@ -6,6 +6,10 @@
 #
 #   bash examples/gpu_paper_run.sh [TASK] [OUTPUT] [STEPS]
 #
+# DEVICE, EPISODES, BATCH and EVAL_EPISODES override the device (cuda), the demonstrations (20),
+# the batch (128) and the evaluation episodes (50), so that a tiny run can check the script on a
+# machine without a GPU, e.g. DEVICE=cpu EPISODES=2 BATCH=4 EVAL_EPISODES=1 ... out 4
+#
 # Expected time, not yet measured on a GPU: the `cpu` preset trains at about 60 samples/s on one
 # CPU core; the paper preset does about 20x the work per sample, which one data-centre GPU
 # should run at a few thousand samples/s. At the default 20000 steps of batch 128 (about 2000
@@ -15,19 +19,23 @@ set -euo pipefail
 task="${1:-PushButtonElbow-v0}"
 out="${2:-outputs/gpu_paper}"
 steps="${3:-20000}"
+device="${DEVICE:-cuda}"
+episodes="${EPISODES:-20}"
+batch="${BATCH:-128}"
+eval_episodes="${EVAL_EPISODES:-50}"
 bin="$(dirname "$(command -v python)")"
 [ -x "$bin/lerobot-train" ] || bin=".venv/bin"
 started=$(date +%s)
 
-"$bin/kadp-collect" --task "$task" --episodes 20 --num-points 1024 --root "$out/data" \
+"$bin/kadp-collect" --task "$task" --episodes "$episodes" --num-points 1024 --root "$out/data" \
     --repo-id "local/gpu_$task" --resume
 "$bin/lerobot-train" --policy.type=kadp --policy.preset=paper --policy.intermediate_ik_iterations=0 \
-    --policy.device=cuda --policy.push_to_hub=false --policy.optimizer_lr=1e-4 \
+    --policy.device="$device" --policy.push_to_hub=false --policy.optimizer_lr=1e-4 \
     --dataset.repo_id="local/gpu_$task" --dataset.root="$out/data" \
     --env.type=kadp --env.task="$task" --env.num_points=1024 \
-    --steps="$steps" --batch_size=128 --num_workers=8 --env_eval_freq=0 --save_freq="$steps" \
+    --steps="$steps" --batch_size="$batch" --num_workers=8 --env_eval_freq=0 --save_freq="$steps" \
     --log_freq=200 --seed=1000 --output_dir="$out/train"
 "$bin/lerobot-eval" --policy.path="$out/train/checkpoints/last/pretrained_model" \
-    --env.type=kadp --env.task="$task" --env.num_points=1024 --eval.n_episodes=50 --seed=1000 \
-    --policy.device=cuda --output_dir="$out/eval"
+    --env.type=kadp --env.task="$task" --env.num_points=1024 --eval.n_episodes="$eval_episodes" --seed=1000 \
+    --policy.device="$device" --output_dir="$out/eval"
 echo "wall time: $(( $(date +%s) - started )) s"

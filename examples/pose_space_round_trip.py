@@ -6,8 +6,9 @@ and decoded back by the same IK the policy's commands go through at evaluation
 (``PoseSpace.decode``, warm-started from the measured joints), then executed in the env on
 the episode's own seed. Perfect pose predictions, so whatever fails here fails because the
 pose leaves the arm's posture to the IK. Per episode it prints success for the recorded
-actions and for the round trip, the round trip's IK residual and the largest distance of its
-joints from the recorded ones.
+actions and for the round trip, the round trip's IK residual, the largest distance of its
+joints from the recorded ones and the node that strays furthest; the summary gives the median
+of each joint's and each node's largest distance.
 
 The workspace box only scales the features on the way in and out, so any box gives the same
 round trip.
@@ -66,10 +67,18 @@ def first_seed(root: Path) -> int:
     return int(progress["settings"]["seed_start"])
 
 
-def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, arm_joints: int) -> dict:
-    """Execute ``actions`` on ``seed``, decoding each chunk's first ``arm_joints`` through ``space`` (None: as recorded)."""
+def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, robot) -> dict:
+    """Execute ``actions`` on ``seed``, decoding each chunk's arm joints through ``space`` (None: as recorded).
+
+    Besides success it keeps, per joint and per node, the largest distance of the decoded
+    command from the recorded one: joints that stray in opposite directions while the nodes
+    near the hand stay put are the arm's self-motion, which a pose leaves to the IK.
+    """
+    arm_joints = robot.num_joints
     observation, info = env.reset(seed=seed)
-    success, step, residuals, deviations = False, 0, [], []
+    success, step, residuals = False, 0, []
+    joint_devs = np.zeros(arm_joints)
+    node_devs = np.zeros(robot.num_nodes)
     done = False
     while step < len(actions) and not done:
         block = actions[step : step + chunk]
@@ -77,7 +86,10 @@ def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, arm_join
             features = space.encode(torch.as_tensor(block[None, :, :arm_joints]))
             joints, residual = space.decode(features, observation["agent_pos"][:arm_joints])
             residuals.append(float(residual[0]) * 1000.0)
-            deviations.append(float(np.abs(joints[0].numpy() - block[:, :arm_joints]).max()))
+            recorded = torch.as_tensor(block[:, :arm_joints])
+            joint_devs = np.maximum(joint_devs, (joints[0] - recorded).abs().amax(0).numpy())
+            node_gap = (robot.fk(joints[0].to(recorded.dtype)) - robot.fk(recorded)).norm(dim=-1).amax(0)
+            node_devs = np.maximum(node_devs, node_gap.numpy())
             block = np.concatenate([joints[0].numpy(), block[:, arm_joints:]], axis=1).astype(np.float32)
         for action in block:
             observation, _, terminated, truncated, info = env.step(action)
@@ -89,7 +101,9 @@ def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, arm_join
     return {
         "success": success,
         "ik_mm": float(np.mean(residuals)) if residuals else 0.0,
-        "joint_dev_rad": float(np.max(deviations)) if deviations else 0.0,
+        "joint_dev_rad": float(joint_devs.max()),
+        "joint_devs_rad": joint_devs,
+        "node_devs_m": node_devs,
     }
 
 
@@ -115,11 +129,15 @@ def main() -> None:
     for index in sorted(episodes)[: args.episodes]:
         row = [f"episode {index:3d}"]
         for name, space in [("recorded", None), *spaces.items()]:
-            result = run_episode(env, episodes[index], seed_start + index, space, args.chunk, robot.num_joints)
+            result = run_episode(env, episodes[index], seed_start + index, space, args.chunk, robot)
             totals[name].append(result)
             row.append(f"{name} {'ok ' if result['success'] else 'FAIL'}")
             if space is not None:
-                row.append(f"(IK {result['ik_mm']:.2f} mm, joints up to {result['joint_dev_rad']:.2f} rad off)")
+                worst_node = int(np.argmax(result["node_devs_m"]))
+                row.append(
+                    f"(IK {result['ik_mm']:.2f} mm, joints up to {result['joint_dev_rad']:.2f} rad off, "
+                    f"node {robot.node_names[worst_node]} {100 * result['node_devs_m'][worst_node]:.1f} cm)"
+                )
         print("  ".join(row), flush=True)
     env.close()
     for name, results in totals.items():
@@ -128,6 +146,12 @@ def main() -> None:
         if name != "recorded":
             deviation = np.median([r["joint_dev_rad"] for r in results])
             line += f", median largest joint deviation {deviation:.2f} rad"
+            per_joint = np.median([r["joint_devs_rad"] for r in results], axis=0)
+            per_node = np.median([r["node_devs_m"] for r in results], axis=0)
+            line += "\n          median largest deviation per joint (rad): " + " ".join(f"{v:.2f}" for v in per_joint)
+            line += "\n          median largest deviation per node (cm): " + " ".join(
+                f"{name} {100 * v:.1f}" for name, v in zip(robot.node_names, per_node)
+            )
         print(line)
 
 

@@ -33,6 +33,11 @@ def test_erj_round_trip_gives_back_the_recorded_joints(pick_recording):
     assert "100.0% of 2" in summary["erj"]
     erj_deviation = float(re.search(r"deviation ([0-9.]+) rad", summary["erj"]).group(1))
     assert erj_deviation < 0.01
+    # The summaries come in the order of --spaces, so the last per-node line is DP3-ERJ's.
+    node_lines = [line for line in done.stdout.splitlines() if "deviation per node (cm)" in line]
+    assert len(node_lines) == 2
+    erj_node_cm = [float(v) for v in re.findall(r"[a-z0-9_]+ ([0-9.]+)", node_lines[-1].split(":", 1)[1])]
+    assert len(erj_node_cm) == 8 and max(erj_node_cm) < 0.1
 
 
 def test_recording_with_discarded_attempts_is_refused(pick_recording, tmp_path):
