@@ -7,14 +7,24 @@
 #   bash examples/gpu_paper_run.sh [TASK] [OUTPUT] [STEPS]
 #
 # DEVICE, EPISODES, BATCH and EVAL_EPISODES override the device (cuda), the demonstrations (20),
-# the batch (128) and the evaluation episodes (50), so that a tiny run can check the script on a
-# machine without a GPU, e.g. DEVICE=cpu EPISODES=2 BATCH=4 EVAL_EPISODES=1 ... out 4
+# the batch (128) and the evaluation episodes (50). A tiny run checks the script end to end on a
+# machine without a GPU:
+#   DEVICE=cpu EPISODES=2 BATCH=4 EVAL_EPISODES=1 bash examples/gpu_paper_run.sh PushButtonElbow-v0 outputs/gpu_smoke 4
+# On 2 shared CPU cores that took 14 minutes: recording, 4 training steps, one 120-step episode.
 #
-# Expected time, not yet measured on a GPU: the `cpu` preset trains at about 60 samples/s on one
-# CPU core; the paper preset does about 20x the work per sample, which one data-centre GPU
-# should run at a few thousand samples/s. At the default 20000 steps of batch 128 (about 2000
-# epochs of 20 demonstrations), that is roughly 15-30 minutes of training, plus a few minutes
-# of recording and evaluation. The IK (mink) runs on the CPU either way.
+# Expected time, not yet measured on a GPU:
+# - Training: the `cpu` preset trains at about 60 samples/s on one CPU core. The paper preset
+#   does about 20x the work per sample, which one data-centre GPU should run at a few thousand
+#   samples/s. At the default 20000 steps of batch 128 (about 2000 epochs of 20
+#   demonstrations), that is roughly 15-30 minutes.
+# - Evaluation: the IK (mink) runs on the CPU, one env after the other, and here it solves in
+#   full at every denoising step. 50 PushButtonElbow episodes are 1500 chunks of 4 actions. The
+#   `cpu` preset's chunk, whose intermediate IK is capped, takes about 0.1 s, which would make
+#   2.5 minutes. The uncapped chunk of a trained paper-preset policy has not been timed. The
+#   4-step policy of the tiny run took 9 s a chunk, but its predictions were 41 cm from
+#   anything reachable, so the IK ran far longer than it would for a trained policy's.
+# On a machine lent for a short time, train and evaluate in separate calls, e.g. STEPS 6000
+# first, then only the lerobot-eval line.
 set -euo pipefail
 task="${1:-PushButtonElbow-v0}"
 out="${2:-outputs/gpu_paper}"
