@@ -32,7 +32,7 @@ import torch
 from gym_kadp import task_robot
 from lerobot_kadp.action_spaces import make_action_space
 from lerobot_kadp.configuration_kadp import KADPConfig
-from lerobot_kadp.kinematics import load_robot
+from lerobot_kadp.kinematics import RobotKinematics, load_robot
 from lerobot_kadp.recording import PROGRESS_FILE
 from lerobot_kadp.workspace import WorkspaceNormalizer
 
@@ -67,12 +67,12 @@ def first_seed(root: Path) -> int:
     return int(progress["settings"]["seed_start"])
 
 
-def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, robot) -> dict:
+def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, robot: RobotKinematics) -> dict:
     """Execute ``actions`` on ``seed``, decoding each chunk's arm joints through ``space`` (None: as recorded).
 
     Besides success it keeps, per joint and per node, the largest distance of the decoded
-    command from the recorded one: joints that stray in opposite directions while the nodes
-    near the hand stay put are the arm's self-motion, which a pose leaves to the IK.
+    command from the recorded one: joints far off while the nodes near the hand stay put are
+    the arm's self-motion, which a pose leaves to the IK.
     """
     arm_joints = robot.num_joints
     observation, info = env.reset(seed=seed)
@@ -150,7 +150,7 @@ def main() -> None:
             per_node = np.median([r["node_devs_m"] for r in results], axis=0)
             line += "\n          median largest deviation per joint (rad): " + " ".join(f"{v:.2f}" for v in per_joint)
             line += "\n          median largest deviation per node (cm): " + " ".join(
-                f"{name} {100 * v:.1f}" for name, v in zip(robot.node_names, per_node)
+                f"{node} {100 * v:.1f}" for node, v in zip(robot.node_names, per_node)
             )
         print(line)
 
