@@ -101,7 +101,6 @@ def run_episode(env, actions: np.ndarray, seed: int, space, chunk: int, robot: R
     return {
         "success": success,
         "ik_mm": float(np.mean(residuals)) if residuals else 0.0,
-        "joint_dev_rad": float(joint_devs.max()),
         "joint_devs_rad": joint_devs,
         "node_devs_m": node_devs,
     }
@@ -135,7 +134,7 @@ def main() -> None:
             if space is not None:
                 worst_node = int(np.argmax(result["node_devs_m"]))
                 row.append(
-                    f"(IK {result['ik_mm']:.2f} mm, joints up to {result['joint_dev_rad']:.2f} rad off, "
+                    f"(IK {result['ik_mm']:.2f} mm, joints up to {result['joint_devs_rad'].max():.2f} rad off, "
                     f"node {robot.node_names[worst_node]} {100 * result['node_devs_m'][worst_node]:.1f} cm)"
                 )
         print("  ".join(row), flush=True)
@@ -144,7 +143,7 @@ def main() -> None:
         rate = 100.0 * np.mean([r["success"] for r in results])
         line = f"{name:>8}: {rate:5.1f}% of {len(results)}"
         if name != "recorded":
-            deviation = np.median([r["joint_dev_rad"] for r in results])
+            deviation = np.median([r["joint_devs_rad"].max() for r in results])
             line += f", median largest joint deviation {deviation:.2f} rad"
             per_joint = np.median([r["joint_devs_rad"] for r in results], axis=0)
             per_node = np.median([r["node_devs_m"] for r in results], axis=0)
