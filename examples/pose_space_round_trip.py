@@ -30,11 +30,11 @@ import pandas as pd
 import torch
 
 from gym_kadp import task_robot
-from lerobot_kadp.action_spaces import make_action_space
-from lerobot_kadp.configuration_kadp import KADPConfig
+from lerobot_kadp.policy.action_spaces import make_action_space
+from lerobot_kadp.policy.configuration_kadp import KADPConfig
 from lerobot_kadp.kinematics import RobotKinematics, load_robot
-from lerobot_kadp.recording import PROGRESS_FILE
-from lerobot_kadp.workspace import WorkspaceNormalizer
+from lerobot_kadp.data.recording import PROGRESS_FILE
+from lerobot_kadp.policy.normalization import WorkspaceNormalizer
 
 
 def recorded_actions(root: Path) -> dict[int, np.ndarray]:

@@ -24,7 +24,7 @@ def calibration_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def pick_recording(tmp_path_factory) -> Path:
     """A two-episode PickCube-v0 recording (128 points) made by the real kadp-collect; read only."""
-    from test_collect_and_env_config import collect
+    from helpers.cli import collect
 
     root = tmp_path_factory.mktemp("pick_recording") / "pick"
     done = collect(root, "--episodes", "2")

@@ -19,7 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from gym_kadp.interface import OBS_TYPES, DescribedTask, assemble_observation
+from gym_kadp.interface import OBS_TYPES, DescribedTask, assemble_observation, observes_pixels, observes_pointcloud
 
 CONTROL_PERIOD = 0.1
 """Seconds between actions (10 Hz) on every task."""
@@ -53,10 +53,9 @@ class ArmTaskEnv(DescribedTask, gym.Env):
 
     # ------------------------------------------------------------------ observation and frames
     def _observation(self) -> dict[str, Any]:
-        render = self._render_camera if self.obs_type == "pointcloud_pixels" else None
-        return assemble_observation(
-            self.joint_positions, self.gripper_opening, self.pointcloud_sensor(self.data), render, self.pixel_cameras
-        )
+        render = self._render_camera if observes_pixels(self.obs_type) else None
+        cloud = self.pointcloud_sensor(self.data) if observes_pointcloud(self.obs_type) else None
+        return assemble_observation(self.joint_positions, self.gripper_opening, cloud, render, self.pixel_cameras)
 
     def _render_camera(self, camera: str) -> np.ndarray:
         raise NotImplementedError

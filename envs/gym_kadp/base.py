@@ -104,7 +104,8 @@ class PandaTaskEnv(ArmTaskEnv):
         self.pixel_cameras = tuple(pixel_cameras)
         for name in self.pixel_cameras:
             if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
-                raise ValueError(f"Unknown pixel camera {name!r}; known: {[c.name for c in cameras]}")
+                known = [self.model.camera(i).name for i in range(self.model.ncam)]
+                raise ValueError(f"Unknown pixel camera {name!r}; known: {known}")
         self.image_size = image_size
         self._renderer = LazyRenderer(self.model, image_size)
 

@@ -3,7 +3,7 @@
 Every action is checked (shape, finiteness) before anything moves; arm targets are then
 rate-limited to the arm's velocity limits relative to the previous command and clamped to
 the joint limits, by the same rule the policy and its output safety step apply
-(:func:`lerobot_kadp.command_limits.safe_joint_chunk`), so that whatever a policy outputs,
+(:func:`lerobot_kadp.kinematics.command_limits.safe_joint_chunk`), so that whatever a policy outputs,
 what reaches the actuators is finite, inside the limits and reachable in one control period.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lerobot_kadp.command_limits import GRIPPER_CLOSE_THRESHOLD, safe_joint_chunk
+from lerobot_kadp.kinematics.command_limits import GRIPPER_CLOSE_THRESHOLD, safe_joint_chunk
 
 
 class JointTargetController:

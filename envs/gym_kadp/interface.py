@@ -15,7 +15,17 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-OBS_TYPES = ("pointcloud", "pointcloud_pixels")
+OBS_TYPES = ("pointcloud", "pointcloud_pixels", "pixels")
+"""``pointcloud``: joints and the cloud; ``pointcloud_pixels``: and camera frames; ``pixels``:
+joints and camera frames, no cloud (what an RGB-only robot setup observes)."""
+
+
+def observes_pointcloud(obs_type: str) -> bool:
+    return obs_type in ("pointcloud", "pointcloud_pixels")
+
+
+def observes_pixels(obs_type: str) -> bool:
+    return obs_type in ("pointcloud_pixels", "pixels")
 
 
 class DescribedTask:
@@ -47,14 +57,13 @@ def action_space(
 def observation_space(
     num_joints: int, num_points: int, obs_type: str, pixel_cameras: tuple[str, ...], image_size: tuple[int, int]
 ) -> spaces.Dict:
-    """``agent_pos`` (joints + gripper opening), ``pointcloud`` and, on request, ``pixels``."""
+    """``agent_pos`` (joints + gripper opening), and ``pointcloud`` and / or ``pixels`` as ``obs_type`` says."""
     if obs_type not in OBS_TYPES:
         raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-    observation = {
-        "agent_pos": spaces.Box(-np.inf, np.inf, shape=(num_joints + 1,), dtype=np.float32),
-        "pointcloud": spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32),
-    }
-    if obs_type == "pointcloud_pixels":
+    observation = {"agent_pos": spaces.Box(-np.inf, np.inf, shape=(num_joints + 1,), dtype=np.float32)}
+    if observes_pointcloud(obs_type):
+        observation["pointcloud"] = spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32)
+    if observes_pixels(obs_type):
         width, height = image_size
         observation["pixels"] = spaces.Dict(
             {name: spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8) for name in pixel_cameras}
@@ -65,15 +74,14 @@ def observation_space(
 def assemble_observation(
     joints: np.ndarray,
     gripper_opening: float,
-    pointcloud: np.ndarray,
+    pointcloud: np.ndarray | None,
     render: Callable[[str], np.ndarray] | None,
     pixel_cameras: tuple[str, ...],
 ) -> dict[str, Any]:
-    """The observation dict of :func:`observation_space`; ``render`` None means no pixels."""
-    observation: dict[str, Any] = {
-        "agent_pos": np.append(joints, gripper_opening).astype(np.float32),
-        "pointcloud": pointcloud,
-    }
+    """The observation dict of :func:`observation_space`; ``pointcloud`` / ``render`` None: none of it."""
+    observation: dict[str, Any] = {"agent_pos": np.append(joints, gripper_opening).astype(np.float32)}
+    if pointcloud is not None:
+        observation["pointcloud"] = pointcloud
     if render is not None:
         observation["pixels"] = {name: render(name) for name in pixel_cameras}
     return observation

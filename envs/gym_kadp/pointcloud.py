@@ -16,9 +16,10 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-import fpsample
 import mujoco
 import numpy as np
+
+from lerobot_kadp.geometry.point_sampling import farthest_points
 
 
 class RayCastPointCloud:
@@ -142,13 +143,8 @@ class RayCastPointCloud:
 
 
 def downsample(points: np.ndarray, count: int) -> np.ndarray:
-    """Exactly ``count`` points: farthest point sampling, or repeats when there are fewer."""
+    """Exactly ``count`` float32 points: farthest point sampling, or repeats when there are
+    fewer; zeros when there are none (a camera that sees nothing of what it keeps)."""
     if len(points) == 0:
         return np.zeros((count, 3), dtype=np.float32)
-    if len(points) <= count:
-        index = np.resize(np.arange(len(points)), count)
-        return points[index].astype(np.float32)
-    # fpsample's tree needs 2**h <= points: fewer than 32 points get a shallower one.
-    height = min(5, int(np.log2(len(points))))
-    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), count, h=height, start_idx=0)
-    return points[np.asarray(index, dtype=np.int64)].astype(np.float32)
+    return farthest_points(points, count)

@@ -53,15 +53,19 @@ DEFAULT_POINTCLOUD_CAMERAS: tuple[str, ...] = ("front", "left", "right", "top", 
 DEFAULT_POINTCLOUD_RESOLUTION: tuple[int, int] = (96, 96)
 """Depth cameras of the point cloud by default: the five workspace views, 96 x 96 rays each."""
 
+WRIST_CAMERA = "wrist"
+"""A camera on the hand, looking past the fingers (as SO-101 and Panda users mount one): built
+into every scene whose arm has an end-effector frame, beside the fixed cameras."""
+
 VIDEO_CAMERA = "overview"
 """What evaluation videos are rendered from by default."""
 
 
-def look_at_quat(position: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """MuJoCo camera orientation (wxyz) looking from ``position`` at ``target``, z up."""
+def look_at_quat(position: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """MuJoCo camera orientation (wxyz) looking from ``position`` at ``target``, ``up`` (default z) up."""
     forward = np.asarray(target, float) - np.asarray(position, float)
     forward /= np.linalg.norm(forward)
-    up = np.array([0.0, 0.0, 1.0])
+    up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float) / np.linalg.norm(up)
     if abs(forward @ up) > 0.999:
         up = np.array([1.0, 0.0, 0.0])
     right = np.cross(forward, up)
@@ -107,6 +111,8 @@ def build_scene(
         pos=[0.45, 0.0, -TABLE_HEIGHT / 2], rgba=[0.62, 0.52, 0.42, 1.0], group=SUPPORT_GROUP,
         friction=[1.0, 0.005, 0.0001],
     )
+    if description.end_effector is not None:
+        _add_wrist_camera(spec, description)
     for camera in cameras:
         world.add_camera(
             name=camera.name, pos=list(camera.position),
@@ -114,3 +120,19 @@ def build_scene(
             fovy=camera.fovy_degrees,
         )
     return spec, description
+
+
+def _add_wrist_camera(spec: mujoco.MjSpec, description: RobotDescription) -> None:
+    """:data:`WRIST_CAMERA` on the end-effector body: behind the tool centre point, offset
+    sideways by a third of the tool's reach along the frame's x axis, looking at a point a
+    half reach beyond the fingers, the frame's x axis up."""
+    frame = description.end_effector
+    tool = np.asarray(frame.origin, float)
+    reach = float(np.linalg.norm(tool))
+    approach = tool / reach
+    position = 0.45 * tool + reach / 3 * np.asarray(frame.x_axis, float)
+    target = tool + 0.5 * reach * approach
+    spec.body(frame.body).add_camera(
+        name=WRIST_CAMERA, pos=list(position), quat=list(look_at_quat(position, target, np.asarray(frame.x_axis))),
+        fovy=80.0,
+    )

@@ -8,16 +8,16 @@ the ``kadp`` policy type, the ``kadp`` env type, the ``kadp_sim`` robot type, th
 can be used without it.
 
 It also lets small tabular datasets (KADP's point-cloud recordings) be read from memory in
-lerobot-train: see :mod:`lerobot_kadp.in_memory_dataset` for why and for the safeguards.
+lerobot-train: see :mod:`lerobot_kadp.data.lerobot06_in_memory_patch` for why and for the safeguards.
 """
 
-from lerobot_kadp import processor_kadp  # noqa: F401  (registers the processor steps)
-from lerobot_kadp import depth_pointcloud  # noqa: F401  (registers kadp_depth_to_pointcloud)
-from lerobot_kadp import sim_robot  # noqa: F401  (registers the kadp_sim robot type)
-from lerobot_kadp import expert_teleop  # noqa: F401  (registers the kadp_expert teleoperator type)
-from lerobot_kadp.configuration_kadp import KADPConfig
-from lerobot_kadp.env_config import KADPEnvConfig
-from lerobot_kadp.in_memory_dataset import install as _install_in_memory_reading
+from lerobot_kadp.policy import processor_kadp  # noqa: F401  (registers the processor steps)
+from lerobot_kadp.policy import depth_pointcloud  # noqa: F401  (registers kadp_depth_to_pointcloud)
+from lerobot_kadp.robots.kadp_sim import kadp_sim  # noqa: F401  (registers the kadp_sim robot type)
+from lerobot_kadp.teleoperators.kadp_expert import kadp_expert  # noqa: F401  (registers the kadp_expert teleoperator type)
+from lerobot_kadp.policy.configuration_kadp import KADPConfig
+from lerobot_kadp.envs.configs import KADPEnvConfig
+from lerobot_kadp.data.lerobot06_in_memory_patch import install as _install_in_memory_reading
 
 _install_in_memory_reading()
 

@@ -18,7 +18,7 @@ import torch
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from pinned_inputs import VARIANTS, fixed_observation, fixed_training_batch, make_tiny_policy  # noqa: E402
+from helpers.pinned_inputs import VARIANTS, fixed_observation, fixed_training_batch, make_tiny_policy  # noqa: E402
 
 
 def main() -> None:

@@ -11,7 +11,7 @@ timestamps, as lerobot-train builds them:
   call every lerobot-train worker makes per sample without this plugin;
 * ``in_memory`` (same run, same indices, calls interleaved with the first):
   ``LeRobotDataset.__getitem__`` as lerobot-train calls it with the plugin installed, which
-  serves small tabular datasets from memory (:mod:`lerobot_kadp.in_memory_dataset`);
+  serves small tabular datasets from memory (:mod:`lerobot_kadp.data.lerobot06_in_memory_patch`);
 * ``column_views``: the same sample read through one ``select_columns`` view per
   delta-timestamp key, what LeRobot 0.7's reader does. LeRobot 0.6's reader asks
   ``hf_dataset[key][indices]``; with a custom transform (LeRobot always sets one) ``datasets``
@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from lerobot_kadp.benchmarks.timing import summarize_ms, time_each, time_interleaved
-from lerobot_kadp.in_memory_dataset import install, read_sample, reads_from_memory, same_sample, shipped_get_item
+from lerobot_kadp.data.lerobot06_in_memory_patch import install, read_sample, reads_from_memory, same_sample, shipped_get_item
 
 TARGET_LOADING_SHARE = 0.10
 """Data loading at most 10% of the update time (the training-throughput target)."""
@@ -115,7 +115,7 @@ def run_data_loading_benchmark(
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     from lerobot_kadp.benchmarks.policy import BenchedPolicy, preset_optimizer
-    from lerobot_kadp.configuration_kadp import KADPConfig
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
 
     started = time.perf_counter()
     config = KADPConfig(device="cpu", robot=robot)

@@ -55,7 +55,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
 from lerobot_kadp.benchmarks.timing import summarize_ms
+from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 
 KADP_VARIANTS: dict[str, dict[str, Any]] = {
     "kadp": {},
@@ -88,10 +91,6 @@ TARGET_RATIO_VS_DIFFUSION = 1.5
 TARGET_CHUNK_LATENCY_S = 0.13
 """The paper's KADP latency per action chunk (RTX 3090); CPU figures are for comparison only."""
 
-STATE_KEY = "observation.state"
-POINTCLOUD_KEY = "observation.pointcloud"
-ENV_STATE_KEY = "observation.environment_state"
-ACTION_KEY = "action"
 
 
 def known_variants() -> list[str]:
@@ -155,7 +154,7 @@ def load_dataset_episodes(repo_id: str, root: str | None, frames: int) -> list[E
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset(repo_id, root=root)
-    missing = {STATE_KEY, POINTCLOUD_KEY, ACTION_KEY} - set(dataset.features)
+    missing = {OBS_STATE, POINTCLOUD_KEY, ACTION} - set(dataset.features)
     if missing:
         raise ValueError(f"dataset {repo_id!r} lacks {sorted(missing)}; it has {sorted(dataset.features)}")
     grouped: dict[int, list[dict]] = {}
@@ -164,7 +163,7 @@ def load_dataset_episodes(repo_id: str, root: str | None, frames: int) -> list[E
         grouped.setdefault(int(item["episode_index"]), []).append(item)
     return [
         Episode(*(np.stack([item[key].numpy() for item in items]).astype(np.float32)
-                  for key in (STATE_KEY, POINTCLOUD_KEY, ACTION_KEY)))
+                  for key in (OBS_STATE, POINTCLOUD_KEY, ACTION)))
         for items in grouped.values()
     ]
 
@@ -195,9 +194,9 @@ def _window_batch(episodes: list[Episode], picks: list[tuple[int, int]], n_obs: 
         return torch.from_numpy(np.stack([getattr(episodes[e], field)[s : s + length] for e, s in picks]))
 
     return {
-        STATE_KEY: stack("states", n_obs),
+        OBS_STATE: stack("states", n_obs),
         POINTCLOUD_KEY: stack("clouds", n_obs),
-        ACTION_KEY: stack("actions", horizon),
+        ACTION: stack("actions", horizon),
         "action_is_pad": torch.zeros(len(picks), horizon, dtype=torch.bool),
     }
 
@@ -268,16 +267,16 @@ def build_kadp(name: str, overrides: dict[str, Any], num_points: int, train: lis
                seed: int) -> BenchedPolicy:
     from lerobot.configs.types import FeatureType, PolicyFeature
 
-    from lerobot_kadp.configuration_kadp import KADPConfig
-    from lerobot_kadp.modeling_kadp import KADPPolicy
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
+    from lerobot_kadp.policy.modeling_kadp import KADPPolicy
 
     config = KADPConfig(
         device="cpu",
         input_features={
-            STATE_KEY: PolicyFeature(FeatureType.STATE, (8,)),
+            OBS_STATE: PolicyFeature(FeatureType.STATE, (8,)),
             POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (num_points, 3)),
         },
-        output_features={ACTION_KEY: PolicyFeature(FeatureType.ACTION, (8,))},
+        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (8,))},
         **overrides,
     )
     torch.manual_seed(seed)
@@ -289,7 +288,7 @@ def kadp_preprocessing(config) -> Callable[[dict[str, Tensor]], dict[str, Tensor
     """Batch -> batch through KADP's saved preprocessor step for ``config``, as the pipeline runs it."""
     from lerobot.processor.converters import batch_to_transition, transition_to_batch
 
-    from lerobot_kadp.processor_kadp import KADPArmFeaturesProcessorStep
+    from lerobot_kadp.policy.processor_kadp import KADPArmFeaturesProcessorStep
 
     step = KADPArmFeaturesProcessorStep.from_config(config)
 
@@ -307,7 +306,7 @@ def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> Be
     """
     import copy
 
-    from lerobot_kadp.modeling_kadp import KADPPolicy
+    from lerobot_kadp.policy.modeling_kadp import KADPPolicy
 
     missing = missing_checkpoint_files(checkpoint)
     if missing:
@@ -345,15 +344,15 @@ def build_reference(env_points: int, train: list[dict], obs: list[dict], seed: i
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
     from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 
-    from lerobot_kadp.configuration_kadp import KADPConfig
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
 
     config = DiffusionConfig(
         device="cpu",
         input_features={
-            STATE_KEY: PolicyFeature(FeatureType.STATE, (8,)),
-            ENV_STATE_KEY: PolicyFeature(FeatureType.ENV, (env_points * 3,)),
+            OBS_STATE: PolicyFeature(FeatureType.STATE, (8,)),
+            OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (env_points * 3,)),
         },
-        output_features={ACTION_KEY: PolicyFeature(FeatureType.ACTION, (8,))},
+        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (8,))},
         **reference_config_kwargs(KADPConfig(device="cpu")),
     )
     torch.manual_seed(seed)
@@ -377,7 +376,7 @@ class ReferenceInputs:
         actions = np.concatenate([e.actions for e in episodes])
         clouds = np.concatenate([e.clouds[:, self.indices.numpy()].reshape(len(e), -1) for e in episodes])
         self.stats = {key: (torch.from_numpy(x.min(0)), torch.from_numpy(x.max(0)))
-                      for key, x in ((STATE_KEY, states), (ACTION_KEY, actions), (ENV_STATE_KEY, clouds))}
+                      for key, x in ((OBS_STATE, states), (ACTION, actions), (OBS_ENV_STATE, clouds))}
 
     def _normalise(self, key: str, x: Tensor) -> Tensor:
         low, high = self.stats[key]
@@ -386,11 +385,11 @@ class ReferenceInputs:
     def __call__(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         cloud = batch[POINTCLOUD_KEY][:, :, self.indices].flatten(-2)
         converted = {
-            STATE_KEY: self._normalise(STATE_KEY, batch[STATE_KEY]),
-            ENV_STATE_KEY: self._normalise(ENV_STATE_KEY, cloud),
+            OBS_STATE: self._normalise(OBS_STATE, batch[OBS_STATE]),
+            OBS_ENV_STATE: self._normalise(OBS_ENV_STATE, cloud),
         }
-        if ACTION_KEY in batch:
-            converted[ACTION_KEY] = self._normalise(ACTION_KEY, batch[ACTION_KEY])
+        if ACTION in batch:
+            converted[ACTION] = self._normalise(ACTION, batch[ACTION])
             converted["action_is_pad"] = batch["action_is_pad"]
         return converted
 
@@ -499,7 +498,7 @@ def run_policy_benchmark(
     chunk_batch_sizes: tuple[int, ...] = (1, 4, 8),
 ) -> dict:
     """Build the shared data and every requested variant, time them together, return the figures."""
-    from lerobot_kadp.configuration_kadp import KADPConfig
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
 
     unknown = sorted(set(variants) - set(known_variants()))
     if unknown:

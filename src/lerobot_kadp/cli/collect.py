@@ -1,8 +1,9 @@
 """``kadp-collect``: record scripted-expert demonstrations of a gym_kadp task.
 
-Writes a LeRobotDataset v3 (``observation.state``, ``observation.pointcloud``, ``action``,
-optionally ``observation.images.<camera>`` as video) with successful episodes only, and
-ends with one JSON line: episodes kept, attempts, expert success rate, seconds.
+Writes a LeRobotDataset v3 in the layout lerobot-record writes (``observation.state``,
+``action``, and ``observation.images.<camera>`` for each of ``--cameras``, video by default),
+with ``observation.pointcloud`` unless ``--num-points 0``; successful episodes only. Ends
+with one JSON line: episodes kept, attempts, expert success rate, seconds.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import json
 import signal
 import sys
 from pathlib import Path
+
 
 
 def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -24,9 +26,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20, help="successful episodes wanted in the dataset")
     parser.add_argument("--root", type=Path, required=True, help="dataset folder (must not exist, or --resume)")
     parser.add_argument("--repo-id", default="local/kadp_demos")
-    parser.add_argument("--num-points", type=int, default=1024)
-    parser.add_argument("--video", action="store_true", help="also record camera frames as video")
-    parser.add_argument("--camera", default="front", help="camera recorded with --video")
+    parser.add_argument("--num-points", type=int, default=1024, help="points per cloud; 0 records no cloud")
+    parser.add_argument("--cameras", default="",
+                        help="comma-separated cameras whose RGB frames are recorded, e.g. front,wrist (default: none)")
+    parser.add_argument("--image-size", type=int, default=None,
+                        help="side of the square frames in pixels (default 96: what trains on 2 CPU cores)")
+    parser.add_argument("--image-format", choices=["video", "image"], default="video",
+                        help="store frames as video (lerobot-record's default) or as image files")
     parser.add_argument("--placement", choices=["demo5", "demo13", "eval25"], default=None,
                         help="PickCube only: the paper's cube placements (episode i at position i)")
     parser.add_argument("--seed-start", type=int, default=0)
@@ -37,13 +43,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
 
-    from lerobot_kadp.recording import RecordingError, record
+    from lerobot_kadp.data.recording import DEFAULT_IMAGE_SIZE, RecordingError, record
 
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         summary = record(
             task=args.task, episodes=args.episodes, root=args.root, repo_id=args.repo_id,
-            num_points=args.num_points, video=args.video, camera=args.camera, placement=args.placement,
+            num_points=args.num_points, cameras=tuple(c for c in args.cameras.split(",") if c),
+            image_size=args.image_size or DEFAULT_IMAGE_SIZE, video=args.image_format == "video", placement=args.placement,
             seed_start=args.seed_start, resume=args.resume, max_attempts=args.max_attempts,
             progress=not args.no_progress,
         )

@@ -15,8 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from lerobot_kadp.experiments import grid, run_grid, write_report
-from lerobot_kadp.recipes import RECIPES, VARIANTS
+from lerobot_kadp.experiments.grid import grid, run_grid, write_report
+from lerobot_kadp.experiments.recipes import RECIPES, VARIANTS
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,7 @@
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
 
-Every ``--task`` has a recipe (:mod:`lerobot_kadp.recipes`: demonstrations, steps, learning
+Every ``--task`` has a recipe (:mod:`lerobot_kadp.experiments.recipes`: demonstrations, steps, learning
 rate, points, batch, evaluation episodes) that the unset options take, so
 ``kadp-quickstart --task <Task>`` reproduces that task's published row. ``PickCube5-v0`` and
 ``PickCube13-v0`` run PickCube-v0 under the paper's 5- and 13-demonstration protocols,
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--policy-arg takes lerobot-train policy flags of the form --policy.NAME=VALUE, got {bad}")
     if any(flag.startswith("--policy.optimizer_lr") for flag in args.policy_arg):
         parser.error("set the learning rate with --lr, not --policy-arg=--policy.optimizer_lr")
-    from lerobot_kadp.recipes import RECIPES, env_task
+    from lerobot_kadp.experiments.recipes import RECIPES, env_task
 
     if args.task not in RECIPES:
         parser.error(f"unknown task {args.task!r}; known: {sorted(RECIPES)}")
@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     bin_dir = Path(sys.executable).parent
     started = time.perf_counter()
 
-    from lerobot_kadp.recording import record
+    from lerobot_kadp.data.recording import record
 
     share_kwargs = {} if args.object_point_share is None else {"object_point_share": args.object_point_share}
 

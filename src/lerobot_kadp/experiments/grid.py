@@ -1,0 +1,301 @@
+"""The paper's comparison as a resumable grid of runs: task x variant x training seed.
+
+Each cell is one ``kadp-quickstart`` run with the task's recipe: the task's demonstrations
+are recorded once (``<output>/<task>/data``) and shared by every variant and seed, then the
+real ``lerobot-train`` and ``lerobot-eval`` run in a subprocess. A finished cell leaves
+``<output>/results/<task>__<variant>__seed<N>.json`` (written atomically, with the commit,
+seeds, recipe, figures and wall time) and is skipped by later invocations; an interrupted
+cell has no such file and starts over cleanly. After every cell the report
+(``<output>/results.md`` and PNG charts) is rendered again from all result files, so
+whatever has finished is always tabulated.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lerobot_kadp.experiments.recipes import PAPER_REAL_ROBOT, RECIPES, VARIANTS, variant_slug
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run of the grid."""
+
+    task: str
+    variant: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}__{variant_slug(self.variant)}__seed{self.seed}"
+
+
+def grid(tasks: Iterable[str], variants: Iterable[str], seeds: Iterable[int]) -> list[Cell]:
+    """Every cell, task-major; ValueError names an unknown task or variant before anything runs."""
+    tasks, variants, seeds = list(tasks), list(variants), list(seeds)
+    unknown_tasks = [t for t in tasks if t not in RECIPES]
+    if unknown_tasks:
+        raise ValueError(f"unknown tasks {unknown_tasks}; known: {sorted(RECIPES)}")
+    unknown_variants = [v for v in variants if v not in VARIANTS]
+    if unknown_variants:
+        raise ValueError(f"unknown variants {unknown_variants}; known: {list(VARIANTS)}")
+    return [Cell(t, v, s) for t in tasks for v in variants for s in seeds]
+
+
+def result_path(output: Path, cell: Cell) -> Path:
+    return output / "results" / f"{cell.name}.json"
+
+
+def _commit() -> str | None:
+    """The checked-out commit of the project, when it runs from a git checkout."""
+    try:
+        done = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout.strip() or None if done.returncode == 0 else None
+
+
+def trained_checkpoint(output: Path, cell: Cell) -> Path:
+    """Where a cell's training run leaves its last checkpoint."""
+    return output / cell.task / cell.name / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+def quickstart_command(
+    output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False
+) -> list[str]:
+    """The kadp-quickstart command line of one cell (``overrides``: recipe fields, e.g. steps).
+
+    ``reuse_training``: evaluate the cell's finished training run again rather than train anew
+    (an evaluation that was interrupted); a cell without a finished run trains as usual.
+    """
+    flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes"}
+    reuse = reuse_training and (trained_checkpoint(output, cell) / "model.safetensors").is_file()
+    command = [
+        str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
+        "--data", str(output / cell.task / "data"), "--output", str(output / cell.task / cell.name),
+        "--reuse-training" if reuse else "--overwrite-training",
+    ]
+    for name, value in overrides.items():
+        command += [flags[name], str(value)]
+    return command + [f"--policy-arg={flag}" for flag in VARIANTS[cell.variant]]
+
+
+def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False) -> dict:
+    """Run one cell through kadp-quickstart and write its result file; returns the result."""
+    command = quickstart_command(output, cell, overrides, reuse_training)
+    commit = _commit()  # what the run starts from (an editable install picks up later edits too)
+    started = time.perf_counter()
+    log = output / cell.task / f"{cell.name}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("w") as handle:
+        done = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"{cell.name} failed (exit {done.returncode}); see {log}")
+    result = json.loads((output / cell.task / cell.name / "result.json").read_text())
+    result.update(
+        variant=cell.variant, experiment_task=cell.task, commit=commit,
+        command=["kadp-quickstart", *command[1:]],  # by name: the result does not depend on where it is installed
+        wall_minutes=round((time.perf_counter() - started) / 60, 1),
+    )
+    path = result_path(output, cell)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(result, indent=2))
+    partial.replace(path)
+    return result
+
+
+def run_grid(
+    output: Path, cells: list[Cell], overrides: dict[str, int | float], progress: bool = True,
+    reuse_training: bool = False,
+) -> None:
+    """Run every unfinished cell in order, rendering the report after each."""
+    todo = [cell for cell in cells if not result_path(output, cell).is_file()]
+    print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
+    for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
+        tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides, reuse_training))}")
+        result = run_cell(output, cell, overrides, reuse_training)
+        tqdm.write(f"   {cell.name}: {result['success_rate_percent']:.0f}% in {result['wall_minutes']} min")
+        write_report(output)
+
+
+def load_results(output: Path) -> list[dict]:
+    return [json.loads(path.read_text()) for path in sorted((output / "results").glob("*.json"))]
+
+
+def seed_spread(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation over a cell's training seeds (0 for one seed).
+
+    The table and the chart both quote this, so their spreads agree.
+    """
+    return statistics.mean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
+def _mean_std(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.0f}"
+    mean, spread = seed_spread(values)
+    return f"{mean:.0f} ± {spread:.0f}"
+
+
+def _chunk_metric(runs: list[dict], name: str) -> list[float]:
+    """One chunk metric of every run that logged it (older runs and joint-space ones may not)."""
+    return [m[name] for r in runs if (m := r.get("chunk_metrics") or {}) and m.get(name) is not None]
+
+
+def _mean_or_dash(values: list[float]) -> str:
+    return f"{statistics.mean(values):.3g}" if values else "-"
+
+
+def results_table(results: list[dict]) -> str:
+    """Markdown: one row per task and variant, success mean ± std over training seeds, the paper beside.
+
+    Two IK errors, because the paper's ablation turns on their difference: *commanded* is the
+    mean per-node distance between the nodes a chunk commands and FK of the joints the IK found
+    for them (the paper's "IK error": near zero with kinematic constraints, whose nodes are
+    FK of joints by construction); *prediction* is the same for the network's raw last
+    prediction, which is what the constraints correct.
+    """
+    lines = [
+        "| task | variant | success % (mean ± std) | seeds | per seed | eval episodes | IK error mm (commanded) "
+        "| IK error mm (prediction) | episodes with arm-scene contact | chunk s | train samples/s "
+        "| paper (real robot) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    by_cell: dict[tuple[str, str], list[dict]] = {}
+    for result in results:
+        by_cell.setdefault((result["experiment_task"], result["variant"]), []).append(result)
+    order = {name: i for i, name in enumerate(VARIANTS)}
+    for (task, variant), runs in sorted(by_cell.items(), key=lambda item: (item[0][0], order.get(item[0][1], 99))):
+        runs.sort(key=lambda r: r["train_seed"])
+        success = [float(r["success_rate_percent"]) for r in runs]
+        commanded = _chunk_metric(runs, "command_ik_error_mm_mean")
+        predicted = _chunk_metric(runs, "prediction_ik_error_mm_mean")
+        chunk = [m["inference_s_per_chunk_median"] for r in runs if (m := r.get("chunk_metrics") or {})]
+        speed = [r["training_samples_per_s"] for r in runs if r.get("training_samples_per_s")]
+        contacts = [c for r in runs if (c := r.get("contacts"))]
+        touched = (f"{sum(c['episodes_with_arm_contact'] for c in contacts)}/{sum(c['episodes'] for c in contacts)}"
+                   if contacts else "-")
+        paper = PAPER_REAL_ROBOT.get(task, {}).get(variant)
+        lines.append(
+            f"| {task} | {variant} | {_mean_std(success)} | {len(runs)} | "
+            f"{', '.join(f'{s:.0f}' for s in success)} | {runs[0]['eval_episodes']} | "
+            f"{_mean_or_dash(commanded)} | {_mean_or_dash(predicted)} | {touched} | "
+            f"{f'{statistics.median(chunk):.3f}' if chunk else '-'} | "
+            f"{f'{statistics.median(speed):.0f}' if speed else '-'} | "
+            f"{f'{paper[0]}/{paper[1]}' if paper else '-'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_report(output: Path) -> Path:
+    """Render ``results.md`` (and a success chart) from every finished run."""
+    results = load_results(output)
+    text = (
+        "# KADP and the paper's baselines on gym_kadp\n\n"
+        "Success on evaluation seeds from 1000 on (no demonstration used them), one row per task and\n"
+        "variant, mean ± sample standard deviation over training seeds; the paper's real-robot\n"
+        "figure (Table II) beside.\n\n"
+        + results_table(results)
+    )
+    chart = _success_chart(output, results)
+    if chart is not None:
+        text += f"\n![success per task and variant]({chart.name})\n"
+    for task, heatmap in _placement_heatmaps(output, results).items():
+        text += (f"\n{task}: success over the 25 evaluation positions (mean over seeds, bicubic between them "
+                 f"as in the paper's figure; crosses: demonstrated positions)\n\n![{task}]({heatmap.name})\n")
+    strips = sorted((output / "strips").glob("*.png"))
+    if strips:
+        text += "\nOne successful and one failed evaluation episode per run (`examples/video_strips.py`):\n\n"
+        text += "".join(f"- [{strip.stem}](strips/{strip.name})\n" for strip in strips)
+    path = output / "results.md"
+    path.write_text(text)
+    return path
+
+
+def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:
+    """The paper's spatial-generalisation heatmaps: one PNG per placement-protocol task, a panel per variant.
+
+    Evaluation episode i has seed 1000 + i and so cube position (1000 + i) mod 25 = i mod 25
+    of the 5 x 5 grid; each position's success is averaged over episodes and training seeds.
+    """
+    from gym_kadp.tasks.pick_cube import paper_placements
+
+    heatmaps = {}
+    for task, recipe in RECIPES.items():
+        runs = [r for r in results if r["experiment_task"] == task and r.get("episode_successes")]
+        if recipe.placement is None or not runs:
+            continue
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+
+        grid, demos = paper_placements("eval25"), paper_placements(recipe.placement)
+        variants = [v for v in VARIANTS if any(r["variant"] == v for r in runs)]
+        figure, axes = plt.subplots(1, len(variants), figsize=(3.2 * len(variants), 3.0), squeeze=False)
+        for axis, variant in zip(axes[0], variants):
+            totals, counts = np.zeros(len(grid)), np.zeros(len(grid))
+            for run in (r for r in runs if r["variant"] == variant):
+                for episode, success in enumerate(run["episode_successes"]):
+                    totals[episode % len(grid)] += float(success)
+                    counts[episode % len(grid)] += 1
+            rate = np.divide(totals, counts, out=np.full(len(grid), np.nan), where=counts > 0).reshape(5, 5)
+            extent = (grid[:, 1].min(), grid[:, 1].max(), grid[:, 0].min(), grid[:, 0].max())
+            image = axis.imshow(rate, origin="lower", extent=extent, cmap="coolwarm", vmin=0, vmax=1,
+                                interpolation="bicubic")
+            axis.scatter(demos[:, 1], demos[:, 0], marker="x", color="black", s=30)
+            axis.set_title(f"{variant}: {np.nanmean(rate):.0%}", fontsize=9)
+            axis.set_xlabel("y (m)", fontsize=8)
+            axis.set_ylabel("x (m)", fontsize=8)
+        figure.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="success")
+        path = output / f"heatmap_{task}.png"
+        figure.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        heatmaps[task] = path
+    return heatmaps
+
+
+def _success_chart(output: Path, results: list[dict]) -> Path | None:
+    """A bar chart of mean success per task and variant (PNG), with the seeds' sample std as error bars."""
+    if not results:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tasks = sorted({r["experiment_task"] for r in results})
+    variants = [v for v in VARIANTS if any(r["variant"] == v for r in results)]
+    width = 0.8 / len(variants)
+    figure, axes = plt.subplots(figsize=(max(6, 1.8 * len(tasks)), 3.5))
+    for index, variant in enumerate(variants):
+        means, spreads = [], []
+        for task in tasks:
+            values = [float(r["success_rate_percent"]) for r in results if r["experiment_task"] == task and r["variant"] == variant]
+            mean, spread = seed_spread(values) if values else (np.nan, 0.0)
+            means.append(mean)
+            spreads.append(spread)
+        axes.bar(np.arange(len(tasks)) + index * width, means, width, yerr=spreads, label=variant, capsize=2)
+    axes.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2, tasks, rotation=15, fontsize=8)
+    axes.set_ylabel("success %")
+    axes.set_ylim(0, 105)
+    axes.legend(fontsize=7)
+    figure.tight_layout()
+    path = output / "success.png"
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path

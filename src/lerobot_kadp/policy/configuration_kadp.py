@@ -1,0 +1,424 @@
+"""Configuration of the Kinematics-Aware Diffusion Policy (KADP).
+
+Registering the class under the policy type ``kadp`` is what makes
+``lerobot-train --policy.type=kadp`` resolve; LeRobot then finds ``KADPPolicy`` in
+``modeling_kadp`` and ``make_kadp_pre_post_processors`` in ``processor_kadp`` by naming
+convention. Defaults follow Sections IV and V-A of the paper (T_o=2, T_a=8, T_e=4, 100
+training / 10 DDIM steps, sample prediction, AdamW 1e-4 / 1e-6); the network sizes come
+from a ``preset`` (``cpu`` fits a 2-core laptop, ``paper`` assumes a GPU).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+from lerobot.configs import PreTrainedConfig
+from lerobot.configs.types import NormalizationMode
+from lerobot.optim.schedulers import DiffuserSchedulerConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_kadp.errors import SettingError
+from lerobot_kadp.feature_keys import POINTCLOUD_KEY
+from lerobot_kadp.policy.optimizer import KADPAdamWConfig
+from lerobot_kadp.kinematics.registry import (
+    get_description,
+    known_node_sets,
+    known_robots,
+    register_description,
+    robot_for_dataset_type,
+)
+
+logger = logging.getLogger(__name__)
+
+POLICY_TYPE = "kadp"
+
+ACTION_SPACES = ("node", "joint", "ee", "erj")
+FORWARD_MAPS = ("exact", "mlp")
+DEFAULT_ROBOT = "panda"
+"""The arm of a config that names none, when no dataset names one either."""
+ROBOT_SETTINGS = ("nodes", "gripper_max_opening", "workspace_low", "workspace_high", "kinematic_constraints")
+"""Settings whose unset value the arm's description decides."""
+
+# Sizes per preset: (encoder hidden dims, encoder output dim, U-Net down dims, points the
+# encoder reads; 0 = every point of the cloud). On a CPU the per-point MLP dominates a
+# training step (about 0.2 s for 2 x 1024 points at batch 16, 0.03 s for 2 x 256).
+PRESETS: dict[str, tuple[tuple[int, ...], int, tuple[int, ...], int]] = {
+    "cpu": ((64, 128, 256), 64, (64, 128, 256), 256),
+    "paper": ((64, 128, 256), 128, (256, 512, 1024), 0),
+}
+
+
+def _identity_normalization() -> dict[str, NormalizationMode]:
+    """Every feature type passes unchanged: KADP normalises by its own maps.
+
+    Point cloud and nodes share ONE isotropic workspace map and joints are scaled by
+    their limits; dataset min/max statistics per feature would give the point cloud and
+    the nodes different coordinates and break the consistent 3D frame the method rests on.
+    """
+    return {
+        "VISUAL": NormalizationMode.IDENTITY,
+        "STATE": NormalizationMode.IDENTITY,
+        "ENV": NormalizationMode.IDENTITY,
+        "ACTION": NormalizationMode.IDENTITY,
+    }
+
+
+@PreTrainedConfig.register_subclass(POLICY_TYPE)
+@dataclass
+class KADPConfig(PreTrainedConfig):
+    """Settings of a KADP policy.
+
+    Args:
+        robot: name of the arm description the node features are computed for: a
+            built-in arm (``panda``, ``panda_kitchen``: the Panda within FrankaKitchen's joint
+            bounds, ``so101``) or the one ``robot_file`` describes. Unset, the arm the
+            training dataset was recorded on (its ``robot_type``, when it names a known arm:
+            kadp-collect writes the task's), else ``panda``: the kitchen's recordings differ
+            from the Panda's only in joint 6's bound, which no feature shape reveals.
+        nodes: node set on the arm body that represents state and action; unset, the
+            arm's default (the Panda's ``node8``, the paper's default, whose ablations are
+            ``node5`` and ``node3``; the SO-101's ``node6``).
+        robot_file: a JSON file describing an arm that is not built in (model file,
+            joints, frozen joints, gripper frame, node sets; see README "Adding an arm").
+            It is read once and embedded in ``robot_description``, then cleared, so the
+            checkpoint carries the arm and needs no file on the machine that loads it.
+        robot_description: the embedded description (written by the config itself from
+            ``robot_file``; a checkpoint's copy is what ``from_pretrained`` rebuilds).
+        n_obs_steps: observation history length T_o.
+        horizon: action prediction horizon T_a (divisible by 2 ** (len(down_dims) - 1)).
+        n_action_steps: actions executed per prediction T_e (<= horizon - n_obs_steps + 1).
+        action_space: the robot's state and action representation, the only thing the
+            paper's baselines change: ``node`` (KADP: 3D node trajectories), ``joint``
+            (DP3-Joint: limit-normalised joints), ``ee`` (DP3-EE: gripper position and 6D
+            rotation, mink IK to joints) or ``erj`` (DP3-ERJ, after Mazzaglia et al.: the
+            ``ee`` pose plus the redundant joint ``redundant_joint``, held fixed by the IK).
+        redundant_joint: for ``erj``, the number (1-based) of the joint carried next to the
+            pose. Default 1, the Panda's base joint: with the gripper pose given, the arm
+            keeps one degree of self-motion (the elbow swinging about the shoulder-wrist
+            line), and fixing joint 1 picks one point on it.
+        kinematic_constraints: node space only; noise in joint space mapped through FK
+            (Section IV-B). False is the paper's "w/o KC" ablation: plain node diffusion.
+            Unset, it is on for node sets that determine the configuration (``node8``) and
+            off for the others (``node5``, ``node3``: the paper's protocol); True with
+            those is refused, because their IK has no unique answer.
+        forward_map: F_ik(A_0) used by the constrained forward process during training:
+            ``exact`` takes the dataset's own action joints (A_0 = FK(q) exactly), ``mlp``
+            the paper's frozen IK-MLP, fitted on the first training step and stored in the
+            checkpoint (``ik_mlp_*`` set its size and budget).
+        ik_node_weights: optional per-node weights Lambda of the sampling IK (Eq. 3).
+        intermediate_ik_iterations: cap on mink iterations of the IK in every denoising
+            step but the last (0: no cap). Each step's iterate stays feasible whatever
+            the cap; the last step, which the chunk lands on, is solved in full.
+        traced_inference: run the U-Net's sampling calls from a TorchScript trace of the
+            same network (same weights, same results): about 30% less time per denoising
+            step on a CPU, where Python dispatch dominates at batch 1. False runs eagerly.
+        workspace_low / workspace_high: the box the single isotropic affine map takes to
+            about [-1, 1]; point cloud and nodes share it. Unset, the arm's own box.
+        gripper_max_opening: the state's gripper opening when fully open (the Panda's
+            finger distance, 0.08 m); the observed opening is scaled by it. Unset, the
+            arm's own value.
+        control_fps: rate at which commands are sent (gym_kadp runs at 10 Hz); with the
+            arm's speed limits it sets the largest joint change per command.
+        preset: ``cpu`` or ``paper``; fills ``encoder_dims``, ``encoder_out_dim``,
+            ``down_dims`` and ``encoder_points`` when those are left unset.
+        encoder_points: the point cloud is thinned to this many points by farthest point
+            sampling inside the policy before encoding (0: use every point). The ``cpu``
+            preset reads 256 of the recorded cloud, the ``paper`` preset all of it.
+        scheduler_name / scheduler_warmup_steps: learning-rate schedule over the run's
+            ``--steps`` (a diffusers schedule name; DP3's cosine with 500 warm-up steps by
+            default, ``constant`` for none).
+        use_ema / ema_power / ema_max_decay: act with an exponential moving average of the
+            trained weights (as Diffusion Policy and DP3 do), decay 1 - (1 + step) ** -power
+            capped at ``ema_max_decay``; ``lerobot-train`` updates it after every step.
+        ema_update_every: fold the weights into the average every this many steps, with
+            the decay of all the steps in between (1: every step). Each fold is a pass over
+            every weight, about 5% of a ``cpu`` preset training step on a CPU; the average
+            spans hundreds of steps, so folding every 10 changes it very little.
+        do_mask_loss_for_padding: drop padded action steps (``action_is_pad``) from the
+            loss. Off by default: LeRobot pads by repeating the episode's last frame,
+            which is a valid "hold still" target.
+        num_train_timesteps / num_inference_steps / beta_schedule: DDPM training and DDIM
+            sampling schedules; prediction is always the clean sample (DP3, Eq. 8).
+    """
+
+    robot: str | None = None
+    nodes: str | None = None
+    robot_file: str | None = None
+    robot_description: dict[str, Any] | None = None
+    n_obs_steps: int = 2
+    horizon: int = 8
+    n_action_steps: int = 4
+
+    action_space: str = "node"
+    redundant_joint: int = 1
+    kinematic_constraints: bool | None = None
+    forward_map: str = "exact"
+    ik_node_weights: list[float] | None = None
+    intermediate_ik_iterations: int = 1
+    traced_inference: bool = True
+    ik_mlp_hidden_dim: int = 512
+    ik_mlp_steps: int = 6000
+    ik_mlp_batch_size: int = 1024
+
+    workspace_low: tuple[float, float, float] | None = None
+    workspace_high: tuple[float, float, float] | None = None
+    gripper_max_opening: float | None = None
+    control_fps: float = 10.0
+
+    preset: str = "cpu"
+    encoder_dims: tuple[int, ...] | None = None
+    encoder_out_dim: int | None = None
+    down_dims: tuple[int, ...] | None = None
+    encoder_points: int | None = None
+    kernel_size: int = 5
+    n_groups: int = 8
+    attention_heads: int = 4
+
+    num_train_timesteps: int = 100
+    num_inference_steps: int = 10
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction_type: str = "sample"
+    do_mask_loss_for_padding: bool = False
+    use_ema: bool = True
+    ema_power: float = 0.75
+    ema_max_decay: float = 0.9999
+    ema_update_every: int = 10
+
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_identity_normalization)
+
+    optimizer_lr: float = 1e-4
+    optimizer_betas: tuple[float, float] = (0.95, 0.999)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = 1e-6
+    optimizer_grad_clip_norm: float = 10.0
+    scheduler_name: str = "cosine"
+    scheduler_warmup_steps: int = 500
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        # Remembered (not saved) so that adopt_dataset_robot can redo what the arm decides.
+        self._robot_left_unset = self.robot is None and not self.robot_file and not self.robot_description
+        self._robot_settings_left_unset = tuple(name for name in ROBOT_SETTINGS if getattr(self, name) is None)
+        self._resolve_robot_description()
+        if self.robot is None:
+            self.robot = DEFAULT_ROBOT
+        if self.robot not in known_robots():
+            raise SettingError(
+                f"Unknown robot {self.robot!r}; known robots: {known_robots()} "
+                "(describe another arm in a JSON file and pass --policy.robot_file=PATH)"
+            )
+        description = get_description(self.robot)
+        if self.nodes is None:
+            self.nodes = description.node_set_default
+        if self.gripper_max_opening is None:
+            self.gripper_max_opening = description.gripper_max_opening
+        if self.workspace_low is None:
+            self.workspace_low = tuple(description.workspace_low)
+        if self.workspace_high is None:
+            self.workspace_high = tuple(description.workspace_high)
+        if self.nodes not in known_node_sets(self.robot):
+            raise SettingError(
+                f"Unknown node set {self.nodes!r} for robot {self.robot!r}; "
+                f"known node sets: {known_node_sets(self.robot)}"
+            )
+        if self.n_obs_steps < 1:
+            raise SettingError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
+        if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
+            raise SettingError(
+                f"n_action_steps must be in [1, horizon - n_obs_steps + 1 = "
+                f"{self.horizon - self.n_obs_steps + 1}], got {self.n_action_steps}"
+            )
+        if self.action_space not in ACTION_SPACES:
+            raise SettingError(f"action_space must be one of {ACTION_SPACES}, got {self.action_space!r}")
+        if not 1 <= self.redundant_joint <= self.num_joints:
+            raise SettingError(
+                f"redundant_joint is a 1-based joint number in [1, {self.num_joints}], got {self.redundant_joint}"
+            )
+        determining = get_description(self.robot).determining_node_sets
+        if self.kinematic_constraints is None:
+            self.kinematic_constraints = self.nodes in determining
+        elif self.kinematic_constraints and self.nodes not in determining and self.action_space == "node":
+            raise SettingError(
+                f"kinematic_constraints=True needs nodes that determine the arm's configuration "
+                f"({list(determining)} for {self.robot!r}); {self.nodes!r} does not, so the IK at every "
+                f"denoising step has no unique answer (the paper runs {self.nodes} without constraints). "
+                f"Pass --policy.kinematic_constraints=false, or leave it unset for that default."
+            )
+        if self.forward_map not in FORWARD_MAPS:
+            raise SettingError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
+        if self.prediction_type != "sample":
+            raise SettingError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
+        if self.preset not in PRESETS:
+            raise SettingError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        encoder_dims, encoder_out_dim, down_dims, encoder_points = PRESETS[self.preset]
+        self.encoder_dims = tuple(self.encoder_dims or encoder_dims)
+        self.encoder_out_dim = int(self.encoder_out_dim or encoder_out_dim)
+        self.down_dims = tuple(self.down_dims or down_dims)
+        self.encoder_points = int(encoder_points if self.encoder_points is None else self.encoder_points)
+        if self.encoder_points < 0:
+            raise SettingError(f"encoder_points must be >= 0 (0: every point), got {self.encoder_points}")
+        downsampling = 2 ** (len(self.down_dims) - 1)
+        if self.horizon % downsampling:
+            raise SettingError(
+                f"horizon={self.horizon} must be divisible by 2 ** (len(down_dims) - 1) = {downsampling}"
+            )
+        if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or not all(
+            h > lo for lo, h in zip(self.workspace_low, self.workspace_high)
+        ):
+            raise SettingError(
+                f"workspace_low/high need 3 values each with low < high, got {self.workspace_low}, {self.workspace_high}"
+            )
+        if self.intermediate_ik_iterations < 0:
+            raise SettingError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
+        if self.ema_update_every < 1:
+            raise SettingError(f"ema_update_every must be >= 1, got {self.ema_update_every}")
+        if not 0.0 <= self.ema_max_decay < 1.0 or not self.ema_power > 0:
+            raise SettingError(
+                f"ema_max_decay must be in [0, 1) and ema_power > 0, got {self.ema_max_decay} and {self.ema_power}"
+            )
+        if not self.control_fps > 0:
+            raise SettingError(f"control_fps must be > 0, got {self.control_fps}")
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise SettingError(
+                f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
+                f"got {self.num_inference_steps}"
+            )
+
+    def _resolve_robot_description(self) -> None:
+        """Read ``robot_file`` into ``robot_description``, and make that description known by name."""
+        from lerobot_kadp.kinematics.description_io import (
+            DescriptionError,
+            description_from_dict,
+            description_to_dict,
+            read_description_file,
+        )
+
+        try:
+            if self.robot_file:
+                description = read_description_file(self.robot_file)
+                self.robot_description = description_to_dict(description)
+                self.robot_file = None
+            elif self.robot_description:
+                description = description_from_dict(self.robot_description)
+            else:
+                return
+            register_description(description)
+        except (DescriptionError, ValueError, FileNotFoundError) as error:
+            raise SettingError(f"robot description: {error}") from None
+        self.robot = description.name
+
+    def adopt_dataset_robot(self, robot_type: str | None) -> str | None:
+        """Take the training dataset's arm when no arm was named; returns the arm adopted, or None.
+
+        LeRobot builds the config from the command line before it opens the dataset, so
+        the arm is settled here, when the policy is made from the dataset's metadata (before
+        its preprocessor is made from this config). Settings the arm decides and the user
+        left unset (nodes, workspace box, gripper opening, constraints) follow the new arm.
+        A named arm is kept; a dataset of another known arm only gets a warning, since the
+        shape checks catch arms that differ in their joints and nothing catches the rest.
+        """
+        target = robot_for_dataset_type(robot_type)
+        if target is None or target == self.robot:
+            return None
+        if not self._robot_left_unset:
+            logger.warning(
+                "KADP: the dataset was recorded on %r (robot_type %r) but the policy is set for %r", target,
+                robot_type, self.robot,
+            )
+            return None
+        self.robot = target
+        for name in self._robot_settings_left_unset:
+            setattr(self, name, None)
+        self.__post_init__()
+        return target
+
+    def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
+        """Check a dataset's feature names against the arm's convention (LeRobot calls this in training).
+
+        An arm with a :class:`~lerobot_kadp.kinematics.convention.JointConvention` (the
+        SO-101: ``shoulder_pan.pos`` ... in degrees, ``gripper.pos`` 0-100) reads datasets
+        in that convention; a dataset whose ``observation.state`` or ``action`` names other
+        joints, or the same in another order, would be converted wrongly, so it is refused.
+        """
+        convention = get_description(self.robot).convention
+        if convention is None:
+            return
+        for key, expected in ((OBS_STATE, convention.state_names), (ACTION, convention.action_names)):
+            names = (features.get(key) or {}).get("names")
+            if isinstance(names, dict):  # LeRobot also writes {"motors": [...]}
+                names = next(iter(names.values()), None)
+            if names is not None and list(names) != list(expected):
+                raise SettingError(
+                    f"Dataset feature '{key}' names {list(names)}, but robot {self.robot!r} expects "
+                    f"{list(expected)}, in this order (the names of its joint convention)"
+                )
+
+    def max_joint_step(self, velocity_limits) -> list[float]:
+        """Largest joint change per command (rad): speed limit times one control period."""
+        return [float(v) / self.control_fps for v in velocity_limits]
+
+    @property
+    def num_joints(self) -> int:
+        return len(get_description(self.robot).joint_names)
+
+    def get_optimizer_preset(self) -> KADPAdamWConfig:
+        """The paper's AdamW, run by PyTorch's fused kernel where the device has one."""
+        return KADPAdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    def validate_features(self) -> None:
+        """Reject datasets / envs KADP cannot read, naming the key and the shape expected.
+
+        KADP needs joint-space proprioception (``observation.state``: the arm's joints
+        plus the gripper opening), a point cloud (``observation.pointcloud``: (P, 3) in
+        the robot base frame) and joint-target actions (joints plus gripper command).
+        """
+        expected = self.num_joints + 1
+        inputs = self.input_features or {}
+        if OBS_STATE not in inputs:
+            raise ValueError(
+                f"KADP needs '{OBS_STATE}' ({self.num_joints} joints of {self.robot!r} + gripper opening = "
+                f"{expected} values) among the input features; got {sorted(inputs)}"
+            )
+        state_shape = tuple(inputs[OBS_STATE].shape)
+        if state_shape != (expected,):
+            raise ValueError(
+                f"'{OBS_STATE}' must have shape ({expected},) ({self.num_joints} joints of {self.robot!r} "
+                f"+ gripper opening), got {state_shape}"
+            )
+        if POINTCLOUD_KEY not in inputs:
+            raise ValueError(
+                f"KADP needs '{POINTCLOUD_KEY}' (a (num_points, 3) point cloud in the robot base frame) "
+                f"among the input features; got {sorted(inputs)}"
+            )
+        cloud_shape = tuple(inputs[POINTCLOUD_KEY].shape)
+        if len(cloud_shape) != 2 or cloud_shape[1] != 3:
+            raise ValueError(f"'{POINTCLOUD_KEY}' must have shape (num_points, 3), got {cloud_shape}")
+        outputs = self.output_features or {}
+        if ACTION in outputs and tuple(outputs[ACTION].shape) != (expected,):
+            raise ValueError(
+                f"'{ACTION}' must have shape ({expected},) ({self.num_joints} joint targets + gripper "
+                f"command), got {tuple(outputs[ACTION].shape)}"
+            )
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return list(range(1 - self.n_obs_steps, 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(1 - self.n_obs_steps, 1 - self.n_obs_steps + self.horizon))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

@@ -1,0 +1,200 @@
+"""KADP's networks as one ``nn.Module``: what trains, what is averaged, what acts.
+
+The LeRobot policy (:mod:`lerobot_kadp.policy.modeling_kadp`) handles LeRobot's API (batches,
+observation queues, safety, metrics); everything with weights lives here, as in LeRobot's
+own ``DiffusionModel``: the observation encoder (one point-cloud token and one state token
+per observation step), the conditional U-Net, their exponential moving averages and the
+IK-MLP of the constrained forward process. EMA, the optimizer's parameters and the traced
+inference therefore all see one module, and the diffusion itself is the action space's
+(:mod:`lerobot_kadp.policy.action_spaces`).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+from lerobot_kadp.policy.action_spaces import ActionSpace, NodeSpace, SampledChunk
+from lerobot_kadp.policy.ema import update_ema, window_decay
+from lerobot_kadp.kinematics import RobotKinematics
+from lerobot_kadp.kinematics.ik_mlp import IKMLP, train_ik_mlp
+from lerobot_kadp.policy.networks.point_encoder import PointCloudEncoder
+from lerobot_kadp.policy.traced_inference import TracedInference
+from lerobot_kadp.policy.networks.unet import CrossAttentionUNet1D
+
+logger = logging.getLogger(__name__)
+
+
+class KADPObservationEncoder(nn.Module):
+    """Observation -> tokens (B, 2 * T_o, cond_dim): one point-cloud and one state token per step.
+
+    Cross-attention is order-blind, so each token slot gets a learned embedding that says
+    which step and which modality it is.
+    """
+
+    def __init__(self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int) -> None:
+        super().__init__()
+        self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim)
+        self.state_encoder = nn.Sequential(
+            nn.Linear(state_dim, cond_dim), nn.Mish(), nn.Linear(cond_dim, cond_dim), nn.LayerNorm(cond_dim)
+        )
+        self.slot_embedding = nn.Parameter(torch.zeros(2 * n_obs_steps, cond_dim))
+        nn.init.normal_(self.slot_embedding, std=0.02)
+
+    def forward(self, clouds: Tensor, states: Tensor) -> Tensor:
+        """clouds (B, T_o, P, 3) normalised, states (B, T_o, state_dim) -> (B, 2 T_o, cond_dim)."""
+        tokens = torch.cat([self.point_encoder(clouds), self.state_encoder(states)], dim=1)
+        return tokens + self.slot_embedding
+
+
+class KADPModel(nn.Module):
+    """The networks of one KADP policy and the two things they do: a loss, and a chunk.
+
+    Args:
+        config: the policy's :class:`~lerobot_kadp.policy.configuration_kadp.KADPConfig`.
+        action_space: the action space whose features the networks read and predict.
+        robot: the node kinematics (the IK-MLP is fitted for it).
+        state_dim: width of the observation's arm features.
+    """
+
+    def __init__(self, config, action_space: ActionSpace, robot: RobotKinematics, state_dim: int) -> None:
+        super().__init__()
+        self.config = config
+        self.action_space = action_space
+        self.robot = robot
+        self.observation_encoder = KADPObservationEncoder(
+            state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim
+        )
+        self.unet = CrossAttentionUNet1D(
+            action_space.dim + 1, config.encoder_out_dim, config.down_dims,
+            kernel=config.kernel_size, groups=config.n_groups, heads=config.attention_heads,
+        )
+        if config.use_ema:
+            # The averaged networks act at inference; saved with the checkpoint, never optimised.
+            self.ema_observation_encoder = copy.deepcopy(self.observation_encoder).requires_grad_(False)
+            self.ema_unet = copy.deepcopy(self.unet).requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
+        if self.uses_ik_mlp:
+            # Built now so that the checkpoint has its weights; fitted on the first loss.
+            self.ik_mlp = IKMLP.for_robot(robot, config.ik_mlp_hidden_dim)
+            self.ik_mlp.requires_grad_(False)
+            self.register_buffer("ik_mlp_fitted", torch.zeros((), dtype=torch.bool))
+        self._traced_networks: dict[int, TracedInference] = {}
+
+    @property
+    def uses_ik_mlp(self) -> bool:
+        """Node space under kinematic constraints with the IK-MLP as F_ik (``forward_map=mlp``)."""
+        space = self.action_space
+        return isinstance(space, NodeSpace) and space.constrained and self.config.forward_map == "mlp"
+
+    def optim_parameters(self) -> list[nn.Parameter]:
+        """Everything but the frozen IK-MLP and the weight averages."""
+        return [p for name, p in self.named_parameters() if not name.startswith(("ik_mlp.", "ema_"))]
+
+    # ------------------------------------------------------------------ EMA
+    @torch.no_grad()
+    def count_optimizer_step(self) -> None:
+        """Count the optimizer step just taken and, every ``ema_update_every`` steps, fold the
+        current weights into the average (the fold's decay spans the steps since the last one)."""
+        if not self.config.use_ema:
+            return
+        self.ema_updates += 1
+        steps, every = int(self.ema_updates), self.config.ema_update_every
+        if steps % every:
+            return
+        decay = window_decay(steps, every, self.config.ema_power, self.config.ema_max_decay)
+        update_ema(self.ema_observation_encoder, self.observation_encoder, decay)
+        update_ema(self.ema_unet, self.unet, decay)
+
+    def acting_networks(self) -> tuple[nn.Module, nn.Module | TracedInference]:
+        """(observation encoder, U-Net) that generate actions: the averages once training has updated them.
+
+        The U-Net comes wrapped in its trace when ``traced_inference`` is set (it runs ten
+        times per chunk; the encoder runs once).
+        """
+        if self.config.use_ema and int(self.ema_updates) >= self.config.ema_update_every:
+            encoder, unet = self.ema_observation_encoder, self.ema_unet
+        else:
+            encoder, unet = self.observation_encoder, self.unet
+        if not self.config.traced_inference:
+            return encoder, unet
+        traced = self._traced_networks.get(id(unet))
+        if traced is None or traced.module is not unet:
+            traced = self._traced_networks[id(unet)] = TracedInference(unet)
+        return encoder, traced
+
+    # ------------------------------------------------------------------ training
+    def compute_loss(
+        self, clouds: Tensor, states: Tensor, joints: Tensor, targets: Tensor, keep: Tensor | None = None
+    ) -> tuple[Tensor, dict[str, float]]:
+        """Per-sample diffusion loss MSE(A_0, mu_theta(A_k, O, k)) (Eq. 8), and the figures to log.
+
+        Args:
+            clouds, states: observation features (B, T_o, P, 3) and (B, T_o, S).
+            joints: the action chunk's joints in radians (B, H, J).
+            targets: the action's features, arm then gripper channel (B, H, D + 1).
+            keep: (B, H) bool, the steps that count (None: all).
+        """
+        tokens = self.observation_encoder(clouds, states)
+        timesteps = torch.randint(0, self.config.num_train_timesteps, (joints.shape[0],), device=joints.device)
+        target, noisy = self.action_space.training_pair(targets, self._forward_map(targets, joints), timesteps)
+        prediction = self.unet(noisy, timesteps, tokens)
+        loss = F.mse_loss(prediction, target, reduction="none")
+        if keep is not None:
+            keep = keep.unsqueeze(-1).to(loss.dtype)
+            per_sample = (loss * keep).sum(dim=(1, 2)) / (keep.sum(dim=(1, 2)) * loss.shape[-1]).clamp(min=1)
+        else:
+            per_sample = loss.mean(dim=(1, 2))
+        mean = float(per_sample.mean().detach())
+        # lerobot-train prints every figure with 3 decimals: ``loss`` alone reads 0.000 once
+        # the policy fits at all, so the loss is also given in thousandths.
+        report = {"loss": mean, "loss_x1000": mean * 1000.0}
+        report.update(self.action_space.training_report(prediction.detach(), target))
+        return per_sample, report
+
+    def _forward_map(self, targets: Tensor, joints: Tensor) -> Tensor:
+        """F_ik(A_0) of the constrained forward process: the dataset's joints, or the IK-MLP's answer."""
+        if not self.uses_ik_mlp:
+            return joints
+        if not bool(self.ik_mlp_fitted):
+            self._fit_ik_mlp(joints)
+        space = self.action_space
+        assert isinstance(space, NodeSpace)
+        with torch.no_grad():
+            return self.ik_mlp(space.workspace.denormalize(space.nodes(targets[..., :-1])))
+
+    def _fit_ik_mlp(self, joints: Tensor) -> None:
+        """Fit the IK-MLP once (the first batch's joints are mixed into its samples).
+
+        The flag buffer travels with the checkpoint, so ``from_pretrained`` never refits.
+        """
+        logger.info("KADP: fitting the IK-MLP (%d steps) before the first training step", self.config.ik_mlp_steps)
+        with torch.enable_grad(), torch.inference_mode(False):
+            module, accuracy, seconds = train_ik_mlp(
+                self.robot, steps=self.config.ik_mlp_steps, batch_size=self.config.ik_mlp_batch_size,
+                hidden_dim=self.config.ik_mlp_hidden_dim,
+                dataset_joints=joints.detach().reshape(-1, joints.shape[-1]).cpu().numpy(), progress=False,
+            )
+        logger.info("KADP: IK-MLP fitted in %.1f s, node error %.2f mm", seconds, accuracy.node_error_mm)
+        device = self.ik_mlp_fitted.device
+        self.ik_mlp.load_state_dict(module.state_dict())
+        self.ik_mlp.to(device).eval()
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            # Multi-process training: every process fitted on its own first batch; all take
+            # the main process's fit, so that they share one forward process and one checkpoint.
+            for tensor in self.ik_mlp.state_dict().values():
+                torch.distributed.broadcast(tensor, src=0)
+        self.ik_mlp_fitted.fill_(True)
+
+    # ------------------------------------------------------------------ sampling
+    @torch.no_grad()
+    def generate(self, clouds: Tensor, states: Tensor, noise: Tensor, current_joints: np.ndarray) -> SampledChunk:
+        """A chunk of the whole horizon from ``noise`` (the action space's noise shape),
+        warm-started from ``current_joints`` (B, J), by the acting networks."""
+        encoder, unet = self.acting_networks()
+        return self.action_space.sample(unet, encoder(clouds, states), noise, current_joints)

@@ -1,0 +1,301 @@
+"""KADP as a LeRobot policy: nodes in, nodes out, joints to the robot.
+
+Datasets and the simulator speak joints (``observation.state`` = 7 joints + gripper
+opening, ``action`` = 7 joint targets + gripper command); the preprocessor turns them
+into the network's features (:mod:`lerobot_kadp.policy.feature_conversion`; the policy runs the
+same code on a raw batch), so a plain joint-space LeRobotDataset trains it. This module is
+the LeRobot wrapper around three parts, one job each:
+
+* :mod:`lerobot_kadp.policy.action_spaces`: the action space (KADP's nodes, or a baseline's
+  joints / poses) and its whole diffusion: training pair, sampling, decoding to joints;
+* :mod:`lerobot_kadp.policy.kadp_networks`: the networks as one ``nn.Module`` (encoder, U-Net, EMA,
+  IK-MLP), which compute the loss and generate chunks;
+* :mod:`lerobot_kadp.kinematics.command_limits`: the one safety rule every command crosses.
+
+What stays here is LeRobot's API: batch checks, the observation and action queues, the
+executable slice of a chunk, the output safety, the model card and the checkpoint loading.
+Every ``predict_action_chunk`` records its inference time and IK error
+(:class:`~lerobot_kadp.policy.chunk_metrics.ChunkMetrics`); the summary is logged when an
+evaluation hands the policy back (lerobot-eval ends with ``policy.train(...)``).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+
+import numpy as np
+import torch
+from safetensors.torch import load_file
+from torch import Tensor, nn
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.policies.utils import log_model_loading_keys, populate_queues
+from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.device_utils import resolve_safetensors_device
+
+# Imported for its side effect: it registers the output safety step with LeRobot's
+# ProcessorStepRegistry, which lerobot-eval needs before it can load a checkpoint's
+# postprocessor (LeRobot imports modeling_kadp first, when it builds the policy).
+from lerobot_kadp.policy import processor_kadp  # noqa: F401
+from lerobot_kadp.policy.action_spaces import DiffusionSettings
+from lerobot_kadp.policy.chunk_metrics import ChunkMetrics
+from lerobot_kadp.kinematics.command_limits import safe_joint_chunk
+from lerobot_kadp.policy.configuration_kadp import POINTCLOUD_KEY, KADPConfig
+from lerobot_kadp.policy.feature_conversion import (
+    ACTION_FEATURES_KEY,
+    ARM_FEATURES_KEY,
+    CLOUD_FEATURES_KEY,
+    FeatureConverter,
+    FeatureSettings,
+)
+from lerobot_kadp.policy.gripper_channel import channel_to_command
+from lerobot_kadp.policy.kadp_networks import KADPModel
+from lerobot_kadp.kinematics import RobotKinematics
+from lerobot_kadp.policy.model_card import kadp_model_card
+
+logger = logging.getLogger(__name__)
+
+def _millimetres(metres: Tensor | None) -> Tensor | None:
+    return None if metres is None else metres * 1000.0
+
+
+def _with_time_axis(x: Tensor, feature_ndim: int, steps: int) -> Tensor:
+    """(B, T, *feature) unchanged; (B, *feature) repeated to (B, steps, *feature)."""
+    if x.ndim == feature_ndim + 2:
+        return x
+    if x.ndim == feature_ndim + 1:
+        return x.unsqueeze(1).expand(-1, steps, *x.shape[1:])
+    raise ValueError(f"expected (B, T, ...) or (B, ...) with {feature_ndim} feature dims, got {tuple(x.shape)}")
+
+
+class KADPPolicy(PreTrainedPolicy):
+    """Kinematics-Aware Diffusion Policy (node space with kinematic constraints by default)."""
+
+    config_class = KADPConfig
+    name = "kadp"
+
+    def __init__(self, config: KADPConfig, **kwargs) -> None:
+        """``kwargs`` come from LeRobot's factory. ``dataset_meta`` names the arm the data was
+        recorded on (adopted when the config names none); ``dataset_stats`` are unused: KADP
+        normalises by the workspace box and the joint limits, never by statistics."""
+        dataset_meta = kwargs.get("dataset_meta")
+        adopted = config.adopt_dataset_robot(getattr(dataset_meta, "robot_type", None))
+        if adopted is not None:
+            logger.info("KADP: robot %r, the arm the dataset was recorded on", adopted)
+            # LeRobot checked the feature names against the arm before it was adopted.
+            config.set_dataset_feature_metadata(dataset_meta.features)
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.features = FeatureConverter(FeatureSettings.from_config(config), DiffusionSettings.from_config(config))
+        self.robot: RobotKinematics = self.features.robot
+        self.action_space = self.features.action_space
+        self.model = KADPModel(config, self.action_space, self.robot, self.features.state_dim)
+        # The last chunk's two IK errors, mm per batch element (None in joint space); see ChunkMetrics.
+        self.last_prediction_ik_error_mm: Tensor | None = None
+        self.last_command_ik_error_mm: Tensor | None = None
+        self.chunk_metrics = ChunkMetrics()
+        self._max_step = torch.as_tensor(config.max_joint_step(self.robot.velocity_limits), dtype=torch.float32)
+        self._lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
+        self._upper = torch.as_tensor(self.robot.upper, dtype=torch.float32)
+        self._queues: dict[str, deque] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ LeRobot API
+    @classmethod
+    def _load_as_safetensor(cls, model: KADPPolicy, model_file: str, map_location: str, strict: bool) -> KADPPolicy:
+        """LeRobot's weight loading, for this and earlier checkpoint layouts, with an error that
+        names the file and what is wrong with it.
+
+        Checkpoints saved before the networks moved into :class:`KADPModel` name their
+        weights without its ``model.`` prefix; they load unchanged, strictly too. safetensors reports a
+        truncated file as a bare ``invalid header length`` and a checkpoint of another
+        configuration as a list of tensor names; neither says which file, nor what to do.
+        """
+        try:
+            state = load_file(model_file, device=resolve_safetensors_device(map_location))
+            prefix = "model."
+            if not any(key.startswith(prefix) for key in state):
+                # The earlier layout: networks at the top level, and the workspace map's two
+                # buffers, which the config rebuilds (they are no module's state any more).
+                state = {prefix + key: value for key, value in state.items() if not key.startswith("workspace.")}
+            missing, unexpected = model.load_state_dict(state, strict=strict)
+        except Exception as error:  # safetensors raises its own error type, torch a RuntimeError
+            raise ValueError(
+                f"cannot load the KADP weights in {model_file}: {type(error).__name__}: {str(error)[:500]}. "
+                "The file is truncated or corrupt, or it was saved with another configuration than the "
+                "config.json beside it; re-download or re-save the checkpoint."
+            ) from error
+        log_model_loading_keys(missing, unexpected)
+        return model
+
+    def generate_model_card(self, dataset_repo_id: str, model_type: str, license: str | None, tags: list[str] | None,
+                            cfg=None, dataset_meta=None):
+        """KADP's card (robot, nodes, action space, dataset, the lerobot-eval command), not LeRobot's generic one."""
+        return kadp_model_card(self.config, cfg, dataset_repo_id)
+
+    def train(self, mode: bool = True) -> KADPPolicy:
+        """Also the end of an evaluation: log and clear the chunk metrics gathered since the last one.
+
+        Both lerobot-eval and lerobot-train's periodic evaluation hand the policy back
+        with ``policy.train(was_training)`` once every episode has run.
+        """
+        metrics: ChunkMetrics | None = getattr(self, "chunk_metrics", None)
+        if metrics is not None:
+            metrics.log_and_clear(f"{self.name} ({self.config.action_space})")
+        return super().train(mode)
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        """Everything but the frozen IK-MLP and the weight averages."""
+        return self.model.optim_parameters()
+
+    def update(self) -> None:
+        """lerobot-train calls this after each optimizer step: the model counts it and folds the EMA."""
+        self.model.count_optimizer_step()
+
+    def reset(self) -> None:
+        """Clear the observation history and the action queue; call on every env reset."""
+        self._queues = {
+            key: deque(maxlen=self.config.n_obs_steps) for key in (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY)
+        }
+        self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
+
+    def noise_shape(self, batch_size: int) -> tuple[int, int, int]:
+        """Shape of the ``noise`` argument of :meth:`predict_action_chunk`.
+
+        The last axis is the diffusion space (joints when constrained, flattened nodes
+        when not, normalised joints in joint space) followed by the gripper channel.
+        """
+        return self.action_space.noise_shape(batch_size, self.config.horizon)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """One action (B, 8) for the current step, from a queue refilled every ``n_action_steps``.
+
+        The queue holds exactly what :meth:`predict_action_chunk` returned, executed in order.
+        """
+        batch = {k: v for k, v in batch.items() if k != ACTION}
+        if ARM_FEATURES_KEY not in batch or CLOUD_FEATURES_KEY not in batch:
+            # Called without the preprocessor: the features of this step, by the same code.
+            self._require(batch, (OBS_STATE, POINTCLOUD_KEY))
+            batch[ARM_FEATURES_KEY], batch[CLOUD_FEATURES_KEY] = self.features.observation_features(
+                batch[OBS_STATE], batch[POINTCLOUD_KEY]
+            )
+        self._queues = populate_queues(self._queues, batch)
+        if len(self._queues[ACTION]) == 0:
+            keys = (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY)
+            stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in keys}
+            chunk = self.predict_action_chunk(stacked, noise=noise)
+            self._queues[ACTION].extend(chunk.transpose(0, 1))
+        return self._queues[ACTION].popleft()
+
+    @torch.no_grad()
+    def predict_action_chunk(
+        self, batch: dict[str, Tensor], noise: Tensor | None = None, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """The ``n_action_steps`` actions (B, n_action_steps, J + 1) to execute from the current step on.
+
+        As LeRobot's own diffusion policy, the predicted horizon starts at the oldest
+        observation step and the executable actions are its steps ``n_obs_steps - 1`` on.
+        Each is IK joints and a gripper command 0 / 1, finite and inside the limits, and
+        each joint command moves at most one control period's worth of the arm's speed
+        limit from the one before, the first from the robot's current joints
+        (:func:`~lerobot_kadp.kinematics.command_limits.safe_joint_chunk`, the rule the output safety
+        step applies too).
+
+        Observations are (B, T_o, ...) or, for a single step, (B, ...) (repeated). The IK
+        warm start is the latest observed configuration. ``noise`` (see
+        :meth:`noise_shape`) or ``generator`` make the result reproducible.
+        """
+        start_time = time.perf_counter()
+        clouds, states, joints = self._observation_inputs(batch)
+        batch_size = clouds.shape[0]
+        if noise is None:
+            noise = torch.randn(self.noise_shape(batch_size), generator=generator)
+        noise = noise.detach().cpu().to(torch.float32)
+        if tuple(noise.shape) != self.noise_shape(batch_size):
+            raise ValueError(f"noise must have shape {self.noise_shape(batch_size)}, got {tuple(noise.shape)}")
+        current = joints[:, -1].detach().cpu().double().numpy()
+        current = np.clip(current, self.robot.lower, self.robot.upper)
+        chunk = self.model.generate(clouds, states, noise, current)
+        arm, gripper = chunk.joints, chunk.gripper
+        command_error_m, prediction_error_m = chunk.command_ik_error, chunk.prediction_ik_error
+        start = self.config.n_obs_steps - 1
+        executed = slice(start, start + self.config.n_action_steps)
+        arm = safe_joint_chunk(
+            arm[:, executed].float(), self._lower, self._upper, self._max_step,
+            reference=torch.as_tensor(current, dtype=torch.float32),
+        )
+        gripper = channel_to_command(gripper[:, executed])
+        self.last_command_ik_error_mm = _millimetres(command_error_m)
+        self.last_prediction_ik_error_mm = _millimetres(prediction_error_m)
+        actions = torch.cat([arm, gripper], dim=-1).to(device=joints.device)
+        self.chunk_metrics.record(
+            time.perf_counter() - start_time,
+            prediction_ik_error_mm=self.last_prediction_ik_error_mm, command_ik_error_mm=self.last_command_ik_error_mm,
+        )
+        return actions
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Diffusion loss MSE(A_0, mu_theta(A_k, O, k)) (Eq. 8) on a dataset batch.
+
+        ``reduction="none"`` returns one loss per sample (LeRobot's sample weighting).
+        Padded action steps (``action_is_pad``) count unless ``do_mask_loss_for_padding``.
+        """
+        if ACTION not in batch:
+            raise ValueError(f"KADPPolicy.forward needs '{ACTION}' (B, horizon, {self.robot.num_joints + 1})")
+        clouds, states, _ = self._observation_inputs(batch)
+        actions = batch[ACTION]
+        expected = (self.config.horizon, self.robot.num_joints + 1)
+        if actions.ndim != 3 or tuple(actions.shape[1:]) != expected:
+            raise ValueError(f"'{ACTION}' must have shape (B, {expected[0]}, {expected[1]}), got {tuple(actions.shape)}")
+        targets = batch.get(ACTION_FEATURES_KEY)
+        if targets is None:
+            targets = self.features.action_features(actions)
+        keep = None
+        if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
+            keep = ~batch["action_is_pad"].bool()
+        joints = actions[..., : self.robot.num_joints].float()
+        per_sample, report = self.model.compute_loss(clouds, states, joints, targets.float(), keep)
+        if reduction == "none":
+            return per_sample, report
+        return per_sample.mean(), report
+
+    # ------------------------------------------------------------------ batches
+    @staticmethod
+    def _require(batch: dict[str, Tensor], keys: tuple[str, ...]) -> None:
+        for key in keys:
+            if key not in batch:
+                raise ValueError(f"KADPPolicy needs '{key}' in the batch; got keys {sorted(batch)}")
+
+    def _observation_inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        """(normalised clouds (B, T_o, P, 3), state features (B, T_o, S), joints (B, T_o, J)).
+
+        The features come from the preprocessor (``observation.arm_features``,
+        ``observation.pointcloud_features``) or, for a raw batch, from the same encoder here.
+        """
+        self._require(batch, (OBS_STATE,))
+        steps = self.config.n_obs_steps
+        state = _with_time_axis(batch[OBS_STATE], 1, steps).float()
+        num_joints = self.robot.num_joints
+        if ARM_FEATURES_KEY in batch and CLOUD_FEATURES_KEY in batch:
+            states = _with_time_axis(batch[ARM_FEATURES_KEY], 1, steps).float()
+            clouds = _with_time_axis(batch[CLOUD_FEATURES_KEY], 2, steps).float()
+        else:
+            self._require(batch, (POINTCLOUD_KEY,))
+            clouds = _with_time_axis(batch[POINTCLOUD_KEY], 2, steps)
+            if state.shape[1] == steps and clouds.shape[1] == steps:
+                states, clouds = self.features.observation_features(state, clouds)
+            else:
+                states = None
+        if (
+            states is None or state.shape[-1] != num_joints + 1 or state.shape[1] != steps
+            or clouds.shape[1] != steps or clouds.shape[-1] != 3 or states.shape[-1] != self.features.state_dim
+        ):
+            raise ValueError(
+                f"expected '{OBS_STATE}' (B, {steps}, {num_joints + 1}) and '{POINTCLOUD_KEY}' (B, {steps}, P, 3); "
+                f"got {tuple(state.shape)} and {tuple(clouds.shape)}"
+            )
+        return clouds, states, state[..., :num_joints]

@@ -1,0 +1,1 @@
+"""``kadp_sim``: gym_kadp's simulated arm as a LeRobot robot (``--robot.type=kadp_sim``)."""

@@ -1,0 +1,1 @@
+"""LeRobot teleoperator types of this plugin, one folder per device with its config beside it."""

@@ -1,0 +1,1 @@
+"""``kadp_expert``: the task's scripted expert as a LeRobot teleoperator (``--teleop.type=kadp_expert``)."""

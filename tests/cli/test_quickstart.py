@@ -1,0 +1,114 @@
+"""kadp-quickstart end to end on a tiny budget: demos -> lerobot-train -> lerobot-eval."""
+
+from __future__ import annotations
+
+import json
+
+from helpers.cli import run, script
+
+
+def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
+    out = tmp_path / "qs"
+    done = run(
+        script("kadp-quickstart"), "--episodes", "1", "--num-points", "64", "--steps", "2", "--seed", "3",
+        "--batch-size", "2", "--eval-episodes", "1", "--output", str(out), timeout=900,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["task"] == "PickCube-v0" and result["eval_episodes"] == 1
+    assert 0.0 <= result["success_rate_percent"] <= 100.0
+    assert result["video"].endswith(".mp4")
+    assert result["chunk_metrics"]["chunks"] >= 1 and result["chunk_metrics"]["command_ik_error_mm_mean"] < 1.0
+    assert json.loads((out / "result.json").read_text()) == result
+    # Contacts per evaluated episode come from the env's episode log, one line per seed.
+    contacts = result["contacts"]
+    assert contacts["episodes"] == 1 and [row[0] for row in contacts["per_episode"]] == [1000]
+    assert contacts["episodes_with_arm_contact"] in (0, 1)
+    model = out / "train" / "checkpoints" / "last" / "pretrained_model"
+    assert (model / "model.safetensors").is_file()
+    train_config = json.loads((model / "train_config.json").read_text())
+    assert train_config["seed"] == 3
+    assert train_config["optimizer"]["type"] == "kadp_adamw" and train_config["optimizer"]["lr"] == 1e-3
+    assert result["learning_rate"] == 1e-3
+
+    # A baseline on the same demonstrations: --data reuses them, --policy-arg reaches lerobot-train.
+    baseline = tmp_path / "baseline"
+    done = run(
+        script("kadp-quickstart"), "--episodes", "1", "--num-points", "64", "--steps", "2", "--batch-size", "2",
+        "--eval-episodes", "1", "--output", str(baseline), "--data", str(out / "data"),
+        "--policy-arg=--policy.action_space=joint", "--lr", "5e-4", timeout=900,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert json.loads((out / "data" / "meta" / "info.json").read_text())["total_episodes"] == 1  # reused
+    saved = json.loads((baseline / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
+    assert saved["action_space"] == "joint" and saved["optimizer_lr"] == 5e-4
+    assert not (baseline / "data").exists()
+    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
+    assert bad.returncode == 2 and "--policy.NAME=VALUE" in bad.stderr
+    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--policy.optimizer_lr=1")
+    assert bad.returncode == 2 and "--lr" in bad.stderr
+    assert not (tmp_path / "bad").exists()
+
+    again = run(script("kadp-quickstart"), "--output", str(out), "--steps", "2")
+    assert again.returncode == 2 and "--overwrite-training" in again.stderr
+
+
+def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
+    """kadp-experiment: one cell of the 5-demo protocol through the real CLIs, its result, the report, a skip."""
+    out = tmp_path / "grid"
+    args = (script("kadp-experiment"), "run", "--output", str(out), "--tasks", "PickCube5-v0", "--variants", "DP3-Joint",
+            "--seeds", "4", "--steps", "2", "--episodes", "1", "--eval-episodes", "1", "--no-progress")
+    done = run(*args, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    result = json.loads((out / "results" / "PickCube5-v0__dp3_joint__seed4.json").read_text())
+    assert result["variant"] == "DP3-Joint" and result["policy_args"] == ["--policy.action_space=joint"]
+    assert result["train_seed"] == 4 and result["steps"] == 2 and result["episodes"] == 1
+    assert len(result["episode_successes"]) == 1 and result["eval_seeds"] == [1000, 1000]
+    assert result["wall_minutes"] > 0 and result["training_samples_per_s"] > 0
+    run_dir = out / "PickCube5-v0" / "PickCube5-v0__dp3_joint__seed4"
+    saved = json.loads((run_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json").read_text())
+    assert saved["seed"] == 4 and saved["steps"] == 2
+    assert json.loads((out / "PickCube5-v0" / "data" / "kadp_collect.json").read_text())["settings"]["placement"] == "demo5"
+    assert "'placement': 'eval25'" in (run_dir / "eval.log").read_text()  # evaluated on the 25-position grid
+    report = (out / "results.md").read_text()
+    assert "| PickCube5-v0 | DP3-Joint |" in report and (out / "success.png").is_file()
+    row = next(line for line in report.splitlines() if line.startswith("| PickCube5-v0 | DP3-Joint |"))
+    assert f"| {result['contacts']['episodes_with_arm_contact']}/1 |" in row  # arm-scene contacts, per episode
+    assert "heatmap_PickCube5-v0.png" in report and (out / "heatmap_PickCube5-v0.png").is_file()
+    again = run(*args, timeout=300)
+    assert again.returncode == 0 and "1 of 1 runs already finished; 0 to go" in again.stdout
+    # An evaluation lost after training (its result removed) is redone without training again.
+    weights = run_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    trained_at = weights.stat().st_mtime_ns
+    (out / "results" / "PickCube5-v0__dp3_joint__seed4.json").unlink()
+    redone = run(*args, "--reuse-training", timeout=600)
+    assert redone.returncode == 0, redone.stdout[-3000:] + redone.stderr[-3000:]
+    assert "--reuse-training" in redone.stdout and weights.stat().st_mtime_ns == trained_at
+    reevaluated = json.loads((out / "results" / "PickCube5-v0__dp3_joint__seed4.json").read_text())
+    assert reevaluated["reused_training"] and reevaluated["episode_successes"] == result["episode_successes"]
+    bad = run(script("kadp-experiment"), "run", "--output", str(out), "--tasks", "NoSuchTask-v0")
+    assert bad.returncode == 2 and "unknown tasks" in bad.stderr
+
+
+def test_the_put_cube_recipe_trains_in_a_box_around_the_task_and_the_config_reads_it():
+    """The recipe's workspace flags are ones lerobot-train's KADP config parses into its box."""
+    import draccus
+
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
+    from lerobot_kadp.experiments.recipes import RECIPES
+
+    flags = RECIPES["PutCubeInCabinet-v0"].policy_flags()
+    assert flags == ["--policy.workspace_low=[0.2,-0.35,-0.1]", "--policy.workspace_high=[0.9,0.35,0.6]"]
+    assert RECIPES["PushButtonElbow-v0"].policy_flags() == []  # the arm's whole reach
+    config = draccus.parse(KADPConfig, args=[flag.replace("--policy.", "--") for flag in flags])
+    assert config.workspace_low == (0.2, -0.35, -0.1) and config.workspace_high == (0.9, 0.35, 0.6)
+
+
+def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to_training():
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from lerobot_kadp.cli.quickstart import LEROBOT_NUM_WORKERS, default_num_workers
+
+    assert LEROBOT_NUM_WORKERS == TrainPipelineConfig.__dataclass_fields__["num_workers"].default
+    assert default_num_workers(2) == 1 and default_num_workers(1) == 1 and default_num_workers(None) == 1
+    assert default_num_workers(3) == 2 and default_num_workers(16) == LEROBOT_NUM_WORKERS
