@@ -1,4 +1,4 @@
-"""examples/pose_space_round_trip.py on a real kadp-collect recording, in a subprocess.
+"""``kadp-diagnose pose-space-round-trip`` on a real kadp-collect recording, in a subprocess.
 
 DP3-ERJ pins the redundant joint the demonstration had, so its pose round trip must give
 back the recorded joints and the recorded success; a recording whose episodes' seeds cannot
@@ -11,17 +11,13 @@ import json
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "pose_space_round_trip.py"
+from helpers.cli import run, script
 
 
 def round_trip(root: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(SCRIPT), str(root), "--task", "PickCube-v0", *args],
-        capture_output=True, text=True, timeout=600,
-    )
+    return run(script("kadp-diagnose"), "pose-space-round-trip", str(root), "--task", "PickCube-v0", *args)
 
 
 def test_erj_round_trip_gives_back_the_recorded_joints(pick_recording):

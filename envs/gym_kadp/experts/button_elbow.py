@@ -18,7 +18,7 @@ Why the default demonstration does not back out: success is decided at the press
 the episode ends there. A retreat retraces the approach through the same arm poses in
 the opposite direction, so that near the button's face the recorded observations of
 "going in" and "coming out" differ only in their direction of motion, and a policy
-trained on both learnt to stall short of the face (``examples/results/``,
+trained on both learnt to stall short of the face (``docs/results/``,
 ``push_button_elbow_diagnosis.md``).
 
 Each orientation is solved with mink (FrameTask on link 3, joints 4-7 frozen as an equality

@@ -118,7 +118,7 @@ class PutCubeInCabinetEnv(PandaTaskEnv):
     The cabinet never moves, so it adds nothing a policy can react to, and with it in the
     cloud KADP's grasp ignored the cube's position: 20% success with the cloud spread
     evenly, 6% with half of it on the cube, 68% with the cube alone
-    (``examples/results/put_cube_in_cabinet_diagnosis.md``)."""
+    (``docs/notes/put_cube_in_cabinet_diagnosis.md``)."""
 
     def __init__(self, **kwargs) -> None:
         self.cabinet = CABINET

@@ -42,7 +42,7 @@ SUCCESS_ANGLE = np.deg2rad(30.0)
 FINGER_STIFFNESS = 2000.0
 """N/m: about 22 N per finger on the bar (the model's default gives 5 N). With 5 N, a
 policy whose pull strayed a few millimetres off the door's arc drew the bar out of the
-fingers mid-swing (``examples/results/open_door_diagnosis.md``)."""
+fingers mid-swing (``docs/notes/open_door_diagnosis.md``)."""
 
 PANEL_WIDTH = 0.26
 PANEL_HEIGHT = 0.50

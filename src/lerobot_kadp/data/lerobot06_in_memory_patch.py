@@ -5,7 +5,7 @@ table, and with ``datasets`` >= 4.4 every delta-timestamp query ``hf_dataset[key
 formats *every* column of those rows. On a point-cloud recording a KADP sample (2 observation
 frames, 8 actions) converts 13 clouds to read 2, and reading a batch of 16 cost more CPU than
 the update that used it (29 ms per sample, 1.15x the update on 2 cores;
-``examples/results/training_throughput.md``). LeRobot fixed the query upstream after 0.6
+``docs/results/training_throughput.md``). LeRobot fixed the query upstream after 0.6
 (huggingface/lerobot pull request 4314), and the project targets 0.6.
 
 What it does: :func:`install` (called when LeRobot's plugin discovery imports

@@ -3,7 +3,7 @@
 One place for what ``kadp-quickstart --task <Task>`` trains by default and for what the
 comparison harness (``kadp-experiment``) runs, so that one command reproduces each cell.
 The recipes are sized for 2 CPU cores (at most an hour of training per run); each one's
-docstring line says where its figures come from (``examples/results/``).
+docstring line says where its figures come from (``docs/results/``).
 """
 
 from __future__ import annotations
