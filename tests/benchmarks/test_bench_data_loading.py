@@ -51,6 +51,7 @@ def test_same_sample_tells_values_shapes_and_keys_apart(recording):
     assert not same_sample(first, shifted)
 
 
+@pytest.mark.e2e
 def test_the_cli_prints_each_reader_and_its_share_of_the_update(recording, tmp_path):
     out = tmp_path / "figures.json"
     done = run(script("kadp-bench"), "--json", "--output", str(out), "data-loading", *TINY,

@@ -6,6 +6,8 @@ every figure exists, is finite and positive, and that the ratios are the ones as
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import math
 
@@ -29,6 +31,7 @@ def assert_variant_figures(row: dict) -> None:
     assert row["parameters"] > 0
 
 
+@pytest.mark.e2e
 def test_every_variant_gets_figures_and_ratios_against_diffusion(tmp_path):
     out = tmp_path / "policy.json"
     done = run(
@@ -64,6 +67,7 @@ def test_every_variant_gets_figures_and_ratios_against_diffusion(tmp_path):
     assert math.isclose(batched["by_batch_size"]["1"]["vs_separate_chunks"], 1.0)
 
 
+@pytest.mark.e2e
 def test_a_recorded_dataset_and_a_subset_of_variants(tmp_path):
     root = tmp_path / "pick"
     assert collect(root, "--episodes", "1").returncode == 0
@@ -109,6 +113,7 @@ def _saved_kadp(folder) -> dict:
     return {k: v.clone() for k, v in policy.state_dict().items()}
 
 
+@pytest.mark.e2e
 def test_a_trained_checkpoint_is_timed_with_its_own_weights(tmp_path):
     import torch
 

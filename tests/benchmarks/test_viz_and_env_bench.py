@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import json
 
 import numpy as np
@@ -19,6 +21,7 @@ def test_viz_renders_an_env_observation(tmp_path):
     assert out.read_bytes()[:8] == PNG_SIGNATURE and out.stat().st_size > 10_000
 
 
+@pytest.mark.e2e
 def test_viz_renders_a_dataset_frame_and_a_rerun_recording(tmp_path):
     root = tmp_path / "pick"
     assert collect(root, "--episodes", "1").returncode == 0
@@ -49,6 +52,7 @@ def test_skeleton_connects_base_arm_and_fingers():
     assert len(strips) == 4  # arm, two finger links, across the fingers
 
 
+@pytest.mark.e2e
 def test_bench_env_prints_rates_next_to_physics(tmp_path):
     out = tmp_path / "env.json"
     done = run(

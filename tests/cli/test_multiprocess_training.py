@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import json
 
 import torch
@@ -10,6 +12,7 @@ from lerobot_kadp.policy.modeling_kadp import KADPPolicy
 from helpers.cli import run, script
 
 
+@pytest.mark.e2e
 def test_two_process_training_saves_a_checkpoint_that_loads_and_acts(tmp_path):
     """torchrun (what ``accelerate launch --multi_gpu`` runs) with 2 CPU processes: DDP, EMA, IK-MLP."""
     data = tmp_path / "data"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import json
 
 import numpy as np
@@ -12,6 +14,7 @@ POINTS = "64"
 SO101_NAMES = ["shoulder_pan.pos", "shoulder_lift.pos", "elbow_flex.pos", "wrist_flex.pos", "wrist_roll.pos", "gripper.pos"]
 
 
+@pytest.mark.e2e
 def test_so101_pick_cube_records_trains_and_evaluates(tmp_path):
     data = tmp_path / "data"
     done = run(script("kadp-collect"), "--task", "SO101PickCube-v0", "--episodes", "1", "--num-points", POINTS,

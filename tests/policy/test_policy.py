@@ -522,6 +522,7 @@ def cli_dataset(tmp_path_factory) -> Path:
     ["--policy.action_space=ee", "--policy.action_space=erj", "--policy.action_space=joint",
      "--policy.nodes=node5", "--policy.kinematic_constraints=false"],
 )
+@pytest.mark.e2e
 def test_every_variant_trains_and_evaluates_through_the_clis(tmp_path, cli_dataset, variant):
     """The paper's baselines and ablations go through lerobot-train and lerobot-eval the same way."""
     out = tmp_path / "train"

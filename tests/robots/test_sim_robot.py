@@ -367,6 +367,7 @@ finally:
 """
 
 
+@pytest.mark.e2e
 def test_lerobot_rollout_runs_a_kadp_checkpoint_on_kadp_sim(checkpoint, tmp_path):
     """The real lerobot-rollout entry point (plugin discovery included): 2 episodes of 8 steps."""
     deploy = add_depth_step(checkpoint, tmp_path / "deploy", KADPSimRobotConfig(task="PickCube-v0"))

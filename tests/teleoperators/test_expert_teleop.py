@@ -136,6 +136,7 @@ def test_the_expert_replans_each_episode_the_robot_starts(devices, tmp_path):
         np.testing.assert_allclose(first_actions[episode], first_planned_action(seed), atol=1e-6)
 
 
+@pytest.mark.e2e
 def test_lerobot_record_records_expert_demonstrations_on_kadp_sim(tmp_path):
     """The real lerobot-record entry point (plugin discovery, no display, no terminal):
     2 episodes of 6 s at 10 Hz with one 64 x 48 depth camera."""
