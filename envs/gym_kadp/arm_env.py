@@ -93,6 +93,15 @@ class ArmTaskEnv(DescribedTask, gym.Env):
     def _info(self, success: bool) -> dict[str, Any]:
         return {"is_success": bool(success), **self._task_info(), **self.contacts.info(self.data)}
 
+    def _begin_episode(self, seed: int | None, start: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The gym reset's answer once the scene is in its start state: the controller starts
+        from the arm's ``start`` joints, step and contact counts restart, the log opens ``seed``."""
+        self.controller.reset(start)
+        self._steps = 0
+        self.contacts.reset()
+        self.episode_log.start(seed)
+        return self._observation(), self._info(success=False)
+
     def _end_step(self, success: bool) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """The gym step's answer once the physics has moved: success ends the episode."""
         info = self._info(success)

@@ -163,13 +163,9 @@ class PandaTaskEnv(ArmTaskEnv):
         self.data.qpos[self.finger_qpos] = self.gripper_open_target
         self._randomize(self.np_random)
         mujoco.mj_forward(self.model, self.data)
-        self.controller.reset(self.home)
         self.data.ctrl[self.arm_actuators] = self.home
         self.data.ctrl[self.finger_actuators] = self.gripper_open_target
-        self._steps = 0
-        self.contacts.reset()
-        self.episode_log.start(seed)
-        return self._observation(), self._info(success=False)
+        return self._begin_episode(seed, self.home)
 
     def step(self, action: np.ndarray):
         arm_target, finger_target = self.controller(action)

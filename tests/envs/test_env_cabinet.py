@@ -11,7 +11,8 @@ import gym_kadp  # noqa: F401  (registers the gym_kadp/* ids)
 from gym_kadp.experts.base import run_episode
 from gym_kadp.experts.cabinet import INSERT_POSTURE, PutCubeInCabinetExpert
 from gym_kadp.experts.pick_cube import SITE_ABOVE_GRASP
-from gym_kadp.experts.planner import ArmPlanner, forward_rotation, minimum_jerk, retime_without_stops, top_down_rotation
+from gym_kadp.experts.planner import ArmPlanner, forward_rotation, retime_without_stops, top_down_rotation
+from gym_kadp.experts.timing import minimum_jerk
 from gym_kadp.tasks.cabinet import CUBE_X_RANGE, CUBE_Y_RANGE, CUBE_YAW_RANGE
 from gym_kadp.tasks.pick_cube import CUBE_HALF_SIZE
 

@@ -32,7 +32,8 @@ import mink
 import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
-from gym_kadp.experts.planner import ArmPlanner, minimum_jerk
+from gym_kadp.experts.planner import ArmPlanner
+from gym_kadp.experts.timing import minimum_jerk
 from gym_kadp.tasks.button_elbow import BUTTON_TRAVEL_MAX
 
 ELBOW_BODY = "panda0_link3"

@@ -34,6 +34,8 @@ import mink
 import mujoco
 import numpy as np
 
+from gym_kadp.experts.timing import MINIMUM_JERK_PEAK_SPEED, minimum_jerk_fractions, ramped_fractions
+
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
 from gym_kadp.experts.planner import DEFAULT_ORIENTATION_COST, ArmPlanner
 from gym_kadp.interface import subtree_bodies
@@ -342,8 +344,7 @@ class KitchenExpert(ScriptedExpert):
     def _opening_steps(self, candidate: GraspCandidate) -> int:
         """Control steps for the opening: ``open_seconds``, stretched to keep joint steps small."""
         period = self.planner.control_period
-        # A min-jerk profile peaks at 1.875x its average speed.
-        peak_step = 1.875 * np.abs(np.diff(candidate.path, axis=0)).sum(axis=0).max()
+        peak_step = MINIMUM_JERK_PEAK_SPEED * np.abs(np.diff(candidate.path, axis=0)).sum(axis=0).max()
         seconds = min(MAX_OPEN_SECONDS, max(self.open_seconds, peak_step / MAX_JOINT_STEP * period))
         return int(np.ceil(seconds / period))
 
@@ -360,28 +361,6 @@ class KitchenExpert(ScriptedExpert):
             path.append(q)
             errors.append(np.linalg.norm(planner.gripper_position(q) - position))
         return GraspCandidate(rotation, grasp, np.asarray(path), float(max(errors)))
-
-
-def minimum_jerk_fractions(steps: int) -> np.ndarray:
-    """Minimum-jerk progress from 0 (exclusive) to 1 (inclusive) in ``steps`` steps."""
-    t = np.arange(1, steps + 1) / steps
-    return 10 * t**3 - 15 * t**4 + 6 * t**5
-
-
-def ramped_fractions(steps: int, ramp_steps: int) -> np.ndarray:
-    """Progress from 0 (exclusive) to 1 (inclusive) in ``steps`` steps whose speed ramps up
-    linearly over ``ramp_steps``, holds, and ramps down over the last ``ramp_steps``.
-
-    A minimum-jerk profile covers under 1% of its distance in its first tenth: at the
-    start of a pull the arm looks as still as while it waited, and a policy that sees it
-    still cannot tell waiting from leaving; it can wait for good. Here the arm is visibly
-    on its way after a few steps. Its peak speed, ``steps / (steps - ramp_steps)`` times
-    the average, stays below a minimum-jerk profile's 1.875 times for ``ramp_steps`` up to
-    nearly half the steps.
-    """
-    k = np.arange(1, steps + 1)
-    speed = np.minimum(1.0, np.minimum(k / ramp_steps, (steps - k + 1) / ramp_steps))
-    return np.cumsum(speed) / speed.sum()
 
 
 def facing_posture(target: np.ndarray) -> np.ndarray:

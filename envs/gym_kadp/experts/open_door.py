@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
-from gym_kadp.experts.planner import minimum_jerk
+from gym_kadp.experts.timing import minimum_jerk
 from gym_kadp.tasks.open_door import SUCCESS_ANGLE, OpenDoorEnv
 
 APPROACH_PITCH = np.deg2rad(45.0)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import mink
 import numpy as np
 
+from gym_kadp.experts.timing import MINIMUM_JERK_PEAK_SPEED, minimum_jerk, smooth_trapezoid
+
 from lerobot_kadp.kinematics import load_robot
 
 END_EFFECTOR_SITE = "end_effector"
@@ -34,35 +36,6 @@ def forward_rotation(yaw: float = 0.0, roll: float = 0.0) -> np.ndarray:
         c, s = np.cos(roll), np.sin(roll)
         x, y = c * x + s * y, -s * x + c * y
     return np.column_stack([x, y, z])
-
-
-def minimum_jerk(q_from: np.ndarray, q_to: np.ndarray, steps: int) -> np.ndarray:
-    """``steps`` joint targets from q_from (exclusive) to q_to (inclusive), min-jerk timed."""
-    t = np.arange(1, steps + 1) / steps
-    s = 10 * t**3 - 15 * t**4 + 6 * t**5
-    return q_from + s[:, None] * (q_to - q_from)
-
-
-def smooth_trapezoid(steps: int, ramp_steps: int) -> np.ndarray:
-    """Share of a path covered after each of ``steps`` control steps, starting and ending at rest.
-
-    The speed rises along a smoothstep (zero acceleration at both ends of the ramp) over
-    ``ramp_steps`` steps, cruises, and falls the same way. Unlike one min-jerk law over a long
-    path, whose first and last tenth barely move, the arm is under way within a few steps:
-    a policy watching it can tell it is leaving.
-    """
-    ramp = min(ramp_steps, steps // 2)
-    tau = np.arange(1, steps + 1, dtype=float)
-    if ramp == 0:
-        return tau / steps
-
-    def rising(t: np.ndarray) -> np.ndarray:  # path covered (in cruise-speed steps) t steps into a ramp
-        x = np.clip(t / ramp, 0.0, 1.0)
-        return ramp * (x**3 - x**4 / 2) + np.maximum(t - ramp, 0.0)
-
-    total = steps - ramp
-    covered = np.where(tau <= steps / 2, rising(tau), total - rising(steps - tau))
-    return covered / total
 
 
 def retime_without_stops(q_from: np.ndarray, paths: list[np.ndarray], ramp_steps: int = 6) -> np.ndarray:
@@ -145,8 +118,7 @@ class ArmPlanner:
 
     def steps_for(self, q_from: np.ndarray, q_to: np.ndarray, minimum_seconds: float = 0.5) -> int:
         """Control steps for a min-jerk move that keeps every joint under its speed budget."""
-        # A min-jerk profile peaks at 1.875x its average speed.
-        seconds = max(minimum_seconds, float(np.max(1.875 * np.abs(q_to - q_from) / self.max_speed)))
+        seconds = max(minimum_seconds, float(np.max(MINIMUM_JERK_PEAK_SPEED * np.abs(q_to - q_from) / self.max_speed)))
         return max(1, int(np.ceil(seconds / self.control_period)))
 
     def joint_move(self, q_from: np.ndarray, q_to: np.ndarray, minimum_seconds: float = 0.5) -> np.ndarray:

@@ -244,11 +244,7 @@ class KitchenTaskEnv(ArmTaskEnv):
         mujoco.mj_forward(self.model, self.data)
         self.robot._get_obs()  # refresh the reading FrankaKitchen integrates velocities from
         self.home = start.copy()
-        self.controller.reset(start)
-        self._steps = 0
-        self.contacts.reset()
-        self.episode_log.start(seed)
-        return self._observation(), self._info(success=False)
+        return self._begin_episode(seed, start)
 
     def step(self, action: np.ndarray):
         arm_target, finger_target = self.controller(action)

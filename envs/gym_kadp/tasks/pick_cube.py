@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from gym_kadp.base import PandaTaskEnv
-from gym_kadp.scene import TASK_GROUP
+from gym_kadp.tasks.cube_lift import CubeLiftTask
 
 CUBE_HALF_SIZE = 0.02
 WORKSPACE_CENTER = np.array([0.5, 0.0])
@@ -22,40 +22,27 @@ WORKSPACE_HALF_WIDTH = 0.1
 LIFT_HEIGHT = 0.05
 
 
-class PickCubeEnv(PandaTaskEnv):
+class PickCubeEnv(CubeLiftTask, PandaTaskEnv):
     task_description = "Pick up the red cube and lift it."
     max_episode_steps = 100
-    manipulated_bodies = ("cube",)
+    cube_half_size = CUBE_HALF_SIZE
+    lift_height = LIFT_HEIGHT
+    cube_holding_bodies = ("panda0_leftfinger", "panda0_rightfinger")
 
     def __init__(self, placement: str | None = None, **kwargs) -> None:
         self.placements = None if placement is None else paper_placements(placement)
         self.placement = placement
         super().__init__(**kwargs)
-        self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube_free").id]
 
     def _build_task(self, spec: mujoco.MjSpec) -> None:
-        cube = spec.worldbody.add_body(name="cube", pos=[0.5, 0.0, CUBE_HALF_SIZE])
-        cube.add_freejoint(name="cube_free")
-        cube.add_geom(
-            name="cube", type=mujoco.mjtGeom.mjGEOM_BOX, size=[CUBE_HALF_SIZE] * 3, mass=0.05,
-            rgba=[0.85, 0.15, 0.15, 1.0], group=TASK_GROUP, friction=[1.5, 0.01, 0.001],
-        )
+        self._add_cube(spec, (0.5, 0.0), mass=0.05, friction=[1.5, 0.01, 0.001])
 
     def _randomize(self, rng: np.random.Generator) -> None:
         offset = rng.uniform(-WORKSPACE_HALF_WIDTH, WORKSPACE_HALF_WIDTH, size=2)
         xy = WORKSPACE_CENTER + offset
         if self.placements is not None:
             xy = self.placements[(self.episode_seed or 0) % len(self.placements)]
-        self.data.qpos[self._cube_qpos : self._cube_qpos + 7] = [xy[0], xy[1], CUBE_HALF_SIZE, 1, 0, 0, 0]
-
-    @property
-    def cube_position(self) -> np.ndarray:
-        return self.data.qpos[self._cube_qpos : self._cube_qpos + 3].copy()
-
-    def _is_success(self) -> bool:
-        lifted = self.cube_position[2] - CUBE_HALF_SIZE >= LIFT_HEIGHT
-        held = self.body_contact("cube", "panda0_leftfinger") and self.body_contact("cube", "panda0_rightfinger")
-        return bool(lifted and held)
+        self._place_cube(xy)
 
 
 def placement_grid(points_per_side: int) -> np.ndarray:
