@@ -114,11 +114,9 @@ class PutCubeInCabinetEnv(PandaTaskEnv):
     max_episode_steps = 200
     manipulated_bodies = ("cube",)
     default_object_point_share = 1.0
-    """The cloud is the cube's (the paper's simulated clouds are the segmented objects).
-    The cabinet never moves, so it adds nothing a policy can react to, and with it in the
-    cloud KADP's grasp ignored the cube's position: 20% success with the cloud spread
-    evenly, 6% with half of it on the cube, 68% with the cube alone
-    (``docs/notes/put_cube_in_cabinet_diagnosis.md``)."""
+    """The cloud is the cube's (the paper's simulated clouds are the segmented objects): the
+    cabinet never moves, so it adds nothing a policy can react to, and with it in the cloud
+    the policy's grasp ignored where the cube was (``docs/notes/put_cube_in_cabinet_diagnosis.md``)."""
 
     def __init__(self, **kwargs) -> None:
         self.cabinet = CABINET

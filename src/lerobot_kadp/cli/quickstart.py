@@ -3,9 +3,8 @@
 1. records expert demonstrations of the task with ``kadp-collect`` (kept and resumed in
    the output folder, so a second run reuses them);
 2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``, at learning rate
-   ``--lr`` (1e-3): the paper's 1e-4 suits its 3000 epochs on a GPU, but over the
-   quickstart's 4000 steps (about 50 epochs of 20 demos) it left the policy short of the
-   cube on some training seeds (10% success on seed 2, against 100% at 1e-3);
+   ``--lr`` (1e-3 rather than the paper's 1e-4, which suits its long GPU schedule; why:
+   ``docs/policy.md``, the ``optimizer_lr`` option);
 3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
