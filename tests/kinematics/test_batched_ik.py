@@ -47,13 +47,10 @@ def test_box_qp_interior_optimum_is_the_newton_step():
 def _mink_one_by_one(robot, targets, starts, pinned_joint=None, pins=None):
     solver = robot.ik_solver
     q, residual = np.empty_like(starts), np.empty(len(targets))
-    for i, (target, start) in enumerate(zip(targets, starts)):
-        solver._pin = None if pins is None else (pinned_joint, pins[i])
-        solver._task.pinned_joint = pinned_joint
-        try:
-            q[i], residual[i], _ = solver.solve_one(target, start)
-        finally:
-            solver._pin, solver._task.pinned_joint = None, None
+    with solver._task.pinning(pinned_joint):
+        for i, (target, start) in enumerate(zip(targets, starts)):
+            pin = None if pins is None else (pinned_joint, pins[i])
+            q[i], residual[i], _ = solver.solve_one(target, start, pin=pin)
     return q, residual
 
 

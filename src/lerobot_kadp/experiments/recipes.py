@@ -89,8 +89,27 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP w/o KC": ("--policy.kinematic_constraints=false",),
     "KADP node5": ("--policy.nodes=node5",),
     "KADP node3": ("--policy.nodes=node3",),
+    "KADP-RGB": ("--policy.observation=cameras",),
+    "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
+    "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
+    "LeRobot-Diffusion": ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]"),
 }
-"""The paper's method, its baselines and its ablations, as lerobot-train policy flags."""
+"""The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
+alone, and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
+
+LeRobot's policies keep their published defaults except where they do not fit these tasks or
+machines: ACT predicts 20 steps (2 s at 10 Hz, as its 100 steps are 2 s at ALOHA's 50 Hz) and
+executes 10; Diffusion's U-Net is (64, 128, 256), the size of KADP's ``cpu`` preset, since its
+default (512, 1024, 2048; 278 M parameters) takes 11 s per step on one CPU thread. Both vision
+backbones start from random weights (none can be downloaded here)."""
+
+CAMERAS: tuple[str, ...] = ("front", "wrist")
+"""The cameras the camera variants record and read: a fixed front view and one on the hand,
+as LeRobot users mount them (96 x 96 pixels each)."""
+
+CAMERA_VARIANTS = frozenset({"KADP-RGB", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion"})
+"""Variants trained on demonstrations recorded with :data:`CAMERAS` (and the cloud, the same
+episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 
 PAPER_REAL_ROBOT: dict[str, dict[str, tuple[int, int]]] = {
     "PickCube5-v0": {"DP3-EE": (13, 25), "DP3-Joint": (6, 25), "KADP": (15, 25)},

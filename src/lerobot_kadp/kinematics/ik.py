@@ -16,6 +16,8 @@ solves, with their closed-form seed and restarts, run through mink one target at
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mink
@@ -88,7 +90,17 @@ class NodePositionTask(mink.Task):
         self._jacobian = np.zeros((3 * len(site_ids), model.nv))
         self.target = np.zeros((len(site_ids), 3))
         self.pinned_joint: int | None = None
-        """A joint the task may not move: its Jacobian column is zeroed, so the QP leaves it be."""
+        """A joint the task may not move: its Jacobian column is zeroed, so the QP leaves it be.
+        Set for the length of one solve by :meth:`pinning`."""
+
+    @contextmanager
+    def pinning(self, joint: int | None) -> Iterator[None]:
+        """Hold ``joint`` (None: none) still for the solves inside the ``with`` block."""
+        self.pinned_joint = joint
+        try:
+            yield
+        finally:
+            self.pinned_joint = None
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         return (configuration.data.site_xpos[self._site_ids] - self.target).ravel()
@@ -173,8 +185,6 @@ class NodeIK:
         """Warm-started targets take the batched step (True) or go through mink one at a time
         (False: the reference path, for A/B checks); always False for arms with non-box joints."""
         self._seed = SequentialAxisSeed(self._model, self._site_ids)
-        self._pin: tuple[int, float] | None = None
-        self._iteration_cap = self.options.max_iterations
         rng = np.random.default_rng(0)
         self._random_starts = rng.uniform(self.lower, self.upper, size=(self.options.random_restarts, self.num_joints))
 
@@ -248,13 +258,11 @@ class NodeIK:
         horizon = leading[-1] if chain else 1
         if max_iterations is not None and max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
-        self._task.pinned_joint = pinned_joint
-        self._pin = None
-        self._iteration_cap = max_iterations or self.options.max_iterations
-        try:
+        cap = max_iterations or self.options.max_iterations
+        with self._task.pinning(pinned_joint):
             if flat_init is not None and self._batched is not None and self.batched_warm_starts:
                 q, residual, iterations = self._solve_warm_batch(
-                    flat_nodes, flat_init, horizon if chain else None, pinned_joint, flat_pins
+                    flat_nodes, flat_init, horizon if chain else None, pinned_joint, flat_pins, cap
                 )
             else:
                 for i, target in enumerate(flat_nodes):
@@ -262,13 +270,8 @@ class NodeIK:
                         start = q[i - 1]
                     else:
                         start = None if flat_init is None else flat_init[i]
-                    if flat_pins is not None:
-                        self._pin = (pinned_joint, flat_pins[i])
-                    q[i], residual[i], iterations[i] = self.solve_one(target, start)
-        finally:
-            self._task.pinned_joint = None
-            self._pin = None
-            self._iteration_cap = self.options.max_iterations
+                    pin = None if flat_pins is None else (pinned_joint, flat_pins[i])
+                    q[i], residual[i], iterations[i] = self.solve_one(target, start, cap, pin)
         return IKResult(
             q=q.reshape(*leading, self.num_joints),
             residual=residual.reshape(leading),
@@ -282,8 +285,9 @@ class NodeIK:
         horizon: int | None,
         pinned_joint: int | None,
         pins: np.ndarray | None,
+        cap: int,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every warm-started target at once: (M, K, 3) targets, (M, J) starts.
+        """Every warm-started target at once: (M, K, 3) targets, (M, J) starts, ``cap`` iterations each.
 
         With ``horizon`` (a chain), frame t of every chunk starts from frame t-1's answer,
         so the batch runs frame by frame, all chunks together; otherwise in one go.
@@ -293,7 +297,7 @@ class NodeIK:
         if pins is not None:
             starts[:, pinned_joint] = pins
         if horizon is None:
-            q, residual, iterations = self._batched.descend(targets, starts, self._iteration_cap, pinned_joint)
+            q, residual, iterations = self._batched.descend(targets, starts, cap, pinned_joint)
         else:
             q, residual = np.empty_like(starts), np.empty(len(targets))
             iterations = np.empty(len(targets), dtype=np.int64)
@@ -306,15 +310,14 @@ class NodeIK:
                     if pins is not None:
                         frame_starts[:, pinned_joint] = pins[rows]
                 q[rows], residual[rows], iterations[rows] = self._batched.descend(
-                    targets[rows], frame_starts, self._iteration_cap, pinned_joint
+                    targets[rows], frame_starts, cap, pinned_joint
                 )
         if self.options.restart_warm:
             for i in np.flatnonzero(residual > self.options.restart_residual):
                 self._task.target[:] = targets[i]
-                if pins is not None:
-                    self._pin = (pinned_joint, pins[i])
+                pin = None if pins is None else (pinned_joint, pins[i])
                 for start in self._cold_starts(targets[i]):
-                    candidate, candidate_residual, used = self._descend(start)
+                    candidate, candidate_residual, used = self._descend(start, cap, pin)
                     iterations[i] += used
                     if candidate_residual < residual[i]:
                         q[i], residual[i] = candidate, candidate_residual
@@ -322,17 +325,28 @@ class NodeIK:
                         break
         return q, residual, iterations
 
-    def solve_one(self, target: np.ndarray, q_init: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
-        """One already-validated target ``(num_nodes, 3)``: (q, residual, iterations)."""
+    def solve_one(
+        self,
+        target: np.ndarray,
+        q_init: np.ndarray | None = None,
+        cap: int | None = None,
+        pin: tuple[int, float] | None = None,
+    ) -> tuple[np.ndarray, float, int]:
+        """One already-validated target ``(num_nodes, 3)``: (q, residual, iterations).
+
+        ``cap``: mink iterations per start (None: the options'); ``pin``: (joint, value)
+        that every start takes, for a solve inside :meth:`NodePositionTask.pinning` of that joint.
+        """
+        cap = cap or self.options.max_iterations
         self._task.target[:] = target
         if q_init is not None:
-            best_q, best_residual, spent = self._descend(np.clip(q_init, self.lower, self.upper))
+            best_q, best_residual, spent = self._descend(np.clip(q_init, self.lower, self.upper), cap, pin)
             if not self.options.restart_warm or best_residual <= self.options.restart_residual:
                 return best_q, best_residual, spent
         else:
             best_q, best_residual, spent = None, np.inf, 0
         for start in self._cold_starts(target):
-            q, residual, used = self._descend(start)
+            q, residual, used = self._descend(start, cap, pin)
             spent += used
             if residual < best_residual:
                 best_q, best_residual = q, residual
@@ -362,18 +376,19 @@ class NodeIK:
             raise ValueError(f"pinned_values must be finite with shape {leading}, got {values.shape}")
         return np.clip(values, self.lower[pinned_joint], self.upper[pinned_joint]).reshape(-1)
 
-    def _descend(self, q0: np.ndarray) -> tuple[np.ndarray, float, int]:
-        """Iterate mink from ``q0``; returns the best feasible point met and its residual."""
+    def _descend(self, q0: np.ndarray, cap: int, pin: tuple[int, float] | None) -> tuple[np.ndarray, float, int]:
+        """Iterate mink from ``q0`` (joint ``pin[0]`` set to ``pin[1]``), at most ``cap`` times;
+        returns the best feasible point met, its residual and the iterations spent."""
         options = self.options
         configuration = self._configuration
-        if self._pin is not None:
+        if pin is not None:
             q0 = q0.copy()
-            q0[self._pin[0]] = self._pin[1]
+            q0[pin[0]] = pin[1]
         configuration.update(q0)
         residual = self._residual()
         best_q, best_residual = configuration.q.copy(), residual
         iteration = 0
-        while residual > options.tolerance and iteration < self._iteration_cap:
+        while residual > options.tolerance and iteration < cap:
             try:
                 step = mink.solve_ik(
                     configuration,
