@@ -132,18 +132,21 @@ def _logged_data_loading_share(log: Path) -> float | None:
     return round(float(sorted(shares)[len(shares) // 2]), 3) if shares else None
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kadp-quickstart", description=__doc__)
     parser.add_argument("--task", default="PickCube-v0", help="a gym_kadp task or a recipe name (see --help's text)")
     parser.add_argument("--episodes", type=int, default=None, help="expert demonstrations (default: the task's recipe)")
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: the recipe's)")
     parser.add_argument("--object-point-share", type=float, default=None,
                         help="share of each cloud on the manipulated objects (default: the recipe's, else the task's)")
+    parser.add_argument("--cameras", default="",
+                        help="comma-separated cameras recorded beside the cloud and rendered at evaluation, e.g. "
+                             "front,wrist (default: none)")
     parser.add_argument("--steps", type=int, default=None, help="training steps (default: the recipe's)")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
     parser.add_argument("--lr", type=float, default=None,
                         help="peak learning rate of the cosine schedule (default: the recipe's; the paper's 1e-4 "
-                             "needs far longer training)")
+                             "needs far longer training); other policy types keep their own unless given")
     parser.add_argument("--batch-size", type=int, default=None, help="training batch (default: the recipe's)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
     parser.add_argument("--num-workers", type=int, default=default_num_workers(os.cpu_count()),
@@ -152,90 +155,129 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, default=None,
                         help="demonstrations folder (default: <output>/data); reused and topped up if it exists")
     parser.add_argument("--policy-arg", action="append", default=[], metavar="FLAG",
-                        help="extra lerobot-train policy flag, e.g. --policy-arg=--policy.action_space=ee (repeatable)")
+                        help="extra lerobot-train policy flag, e.g. --policy-arg=--policy.action_space=ee (repeatable); "
+                             "--policy-arg=--policy.type=act trains one of LeRobot's own policies instead")
     parser.add_argument("--overwrite-training", action="store_true", help="replace an earlier training run")
     parser.add_argument("--reuse-training", action="store_true",
                         help="evaluate the last checkpoint of an earlier training run in --output instead of training "
                              "again (e.g. after an interrupted evaluation)")
+    return parser
+
+
+def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
+    """Parsed arguments with the task's recipe filled in, refused (exit 2) before any work when wrong."""
+    from lerobot_kadp.experiments.recipes import RECIPES
+
     args = parser.parse_args(argv)
     bad = [flag for flag in args.policy_arg if not flag.startswith("--policy.")]
     if bad:
         parser.error(f"--policy-arg takes lerobot-train policy flags of the form --policy.NAME=VALUE, got {bad}")
     if any(flag.startswith("--policy.optimizer_lr") for flag in args.policy_arg):
         parser.error("set the learning rate with --lr, not --policy-arg=--policy.optimizer_lr")
-    from lerobot_kadp.experiments.recipes import RECIPES, env_task
-
     if args.task not in RECIPES:
         parser.error(f"unknown task {args.task!r}; known: {sorted(RECIPES)}")
-    recipe = RECIPES[args.task]
+    args.recipe = RECIPES[args.task]
+    types = [flag.split("=", 1)[1] for flag in args.policy_arg if flag.startswith("--policy.type=")]
+    args.policy_type = types[-1] if types else "kadp"
+    args.policy_arg = [flag for flag in args.policy_arg if not flag.startswith("--policy.type=")]
+    args.cameras = tuple(name for name in args.cameras.split(",") if name)
     for name in ("episodes", "num_points", "steps", "batch_size", "eval_episodes", "object_point_share"):
         if getattr(args, name) is None:
-            setattr(args, name, getattr(recipe, name))
-    if args.lr is None:
-        args.lr = recipe.learning_rate
-    if not args.lr > 0:
+            setattr(args, name, getattr(args.recipe, name))
+    if args.lr is None and args.policy_type == "kadp":
+        args.lr = args.recipe.learning_rate
+    if args.lr is not None and not args.lr > 0:
         parser.error(f"--lr must be > 0, got {args.lr}")
-    task = env_task(args.task)
-    train_dir = args.output / "train"
-    checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+    args.train_dir = args.output / "train"
+    checkpoint = args.train_dir / "checkpoints" / "last" / "pretrained_model"
     if args.reuse_training and args.overwrite_training:
         parser.error("--reuse-training and --overwrite-training exclude each other")
     if args.reuse_training and not (checkpoint / "model.safetensors").is_file():
         parser.error(f"--reuse-training needs a finished training run: {checkpoint} has no model.safetensors")
-    if train_dir.exists() and not (args.overwrite_training or args.reuse_training):
-        parser.error(f"{train_dir} exists; pass --overwrite-training, --reuse-training or another --output")
-    args.output.mkdir(parents=True, exist_ok=True)
-    bin_dir = Path(sys.executable).parent
-    started = time.perf_counter()
+    if args.train_dir.exists() and not (args.overwrite_training or args.reuse_training):
+        parser.error(f"{args.train_dir} exists; pass --overwrite-training, --reuse-training or another --output")
+    return args
 
+
+def _record_demonstrations(args, task: str) -> tuple[str, Path]:
+    """Record (or top up) the task's demonstrations; returns the dataset's repo id and folder."""
     from lerobot_kadp.data.recording import record
 
     share_kwargs = {} if args.object_point_share is None else {"object_point_share": args.object_point_share}
-
     dataset_root = args.data or args.output / "data"
     repo_id = f"local/quickstart_{args.task.lower().replace('-', '_')}"
     print(f"[1/3] recording {args.episodes} expert demonstrations of {args.task}", flush=True)
     summary = record(
-        task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id,
-        num_points=args.num_points, resume=dataset_root.exists(), placement=recipe.placement,
-        env_kwargs=share_kwargs,
+        task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id, num_points=args.num_points,
+        cameras=args.cameras, resume=dataset_root.exists(), placement=args.recipe.placement, env_kwargs=share_kwargs,
     )
     print("  " + json.dumps(summary), flush=True)
+    return repo_id, dataset_root
 
-    import shutil
 
-    if train_dir.exists() and not args.reuse_training:
-        shutil.rmtree(train_dir)
+def _policy_type_flags(args) -> list[str]:
+    return ["--policy.type=kadp", "--policy.preset=cpu"] if args.policy_type == "kadp" else [
+        f"--policy.type={args.policy_type}"]
+
+
+def _policy_flags(args, task: str) -> list[str]:
+    """lerobot-train policy flags beyond the type and the user's: KADP's arm and workspace box, or
+    a LeRobot policy's randomly initialised vision backbone (no weights can be downloaded offline)."""
+    if args.policy_type != "kadp":
+        if any(f.startswith("--policy.pretrained_backbone_weights") for f in args.policy_arg):
+            return []
+        return ["--policy.pretrained_backbone_weights=null"]
     from gym_kadp import task_robot
 
-    # The policy's arm follows the task's, as kadp-collect's dataset does (Panda: the default).
-    robot = task_robot(task)
-    policy_flags = [] if robot == "panda" or any(f.startswith("--policy.robot") for f in args.policy_arg) else [
-        f"--policy.robot={robot}"
-    ]
-    # The recipe's workspace box, unless the caller names one.
+    flags = []
+    robot = task_robot(task)  # the policy's arm follows the task's, as the dataset does (Panda: the default)
+    if robot != "panda" and not any(f.startswith("--policy.robot") for f in args.policy_arg):
+        flags.append(f"--policy.robot={robot}")
     if not any(f.startswith("--policy.workspace") for f in args.policy_arg):
-        policy_flags += recipe.policy_flags()
-    variant = " ".join(args.policy_arg) or "defaults"
-    env_flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
+        flags += args.recipe.policy_flags()
+    return flags
+
+
+def _env_flags(args, task: str) -> list[str]:
+    """The evaluation env's flags: the task, the recorded cloud size and cameras."""
+    flags = ["--env.type=kadp", f"--env.task={task}", f"--env.num_points={args.num_points}"]
     if args.object_point_share is not None:
-        env_flags.append(f"--env.object_point_share={args.object_point_share}")
-    # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
-    eval_flags = [*env_flags, "--env.placement=eval25"] if recipe.placement else env_flags
+        flags.append(f"--env.object_point_share={args.object_point_share}")
+    if args.cameras:
+        from lerobot_kadp.data.recording import DEFAULT_IMAGE_SIZE
+
+        flags += ["--env.obs_type=pointcloud_pixels", f"--env.pixel_cameras=[{','.join(args.cameras)}]",
+                  f"--env.image_width={DEFAULT_IMAGE_SIZE}", f"--env.image_height={DEFAULT_IMAGE_SIZE}"]
+    return flags
+
+
+def _train(args, repo_id: str, dataset_root: Path, policy_flags: list[str], env_flags: list[str]) -> None:
+    import shutil
+
     if args.reuse_training:
-        print(f"[2/3] reusing the training run in {train_dir}", flush=True)
-    else:
-        print(f"[2/3] training KADP (cpu preset, {variant}) for {args.steps} steps", flush=True)
-        _run(
-            [
-                str(bin_dir / "lerobot-train"), "--policy.type=kadp", "--policy.preset=cpu", "--policy.device=cpu",
-                "--policy.push_to_hub=false", f"--policy.optimizer_lr={args.lr}", *policy_flags, *args.policy_arg,
-                f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
-                f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0", f"--save_freq={args.steps}",
-                f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={train_dir}",
-            ],
-            args.output / "train.log",
-        )
+        print(f"[2/3] reusing the training run in {args.train_dir}", flush=True)
+        return
+    if args.train_dir.exists():
+        shutil.rmtree(args.train_dir)
+    variant = " ".join(args.policy_arg) or "defaults"
+    print(f"[2/3] training {args.policy_type} ({variant}) for {args.steps} steps", flush=True)
+    lr = [] if args.lr is None else [f"--policy.optimizer_lr={args.lr}"]
+    _run(
+        [
+            str(Path(sys.executable).parent / "lerobot-train"), *_policy_type_flags(args), *policy_flags,
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false", *lr, *args.policy_arg,
+            f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
+            f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0", f"--save_freq={args.steps}",
+            f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={args.train_dir}",
+        ],
+        args.output / "train.log",
+    )
+
+
+def _evaluate(args, eval_flags: list[str]) -> dict:
+    """lerobot-eval of the last checkpoint on the evaluation seeds; returns its eval_info.json."""
+    import shutil
 
     print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
     eval_dir = args.output / "eval"
@@ -245,18 +287,35 @@ def main(argv: list[str] | None = None) -> int:
     episode_log.unlink(missing_ok=True)
     _run(
         [
-            str(bin_dir / "lerobot-eval"), f"--policy.path={train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+            str(Path(sys.executable).parent / "lerobot-eval"),
+            f"--policy.path={args.train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
             *eval_flags, f"--env.episode_log={episode_log}", f"--eval.n_episodes={args.eval_episodes}",
             f"--seed={EVAL_SEED}", "--policy.device=cpu", f"--output_dir={eval_dir}",
         ],
         args.output / "eval.log",
     )
-    info = json.loads((eval_dir / "eval_info.json").read_text())
-    success = info.get("overall", info).get("pc_success")
+    return json.loads((eval_dir / "eval_info.json").read_text())
+
+
+def main(argv: list[str] | None = None) -> int:
+    from lerobot_kadp.experiments.recipes import env_task
+
+    args = _settle_arguments(_parser(), argv)
+    task = env_task(args.task)
+    args.output.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    repo_id, dataset_root = _record_demonstrations(args, task)
+    policy_flags, env_flags = _policy_flags(args, task), _env_flags(args, task)
+    _train(args, repo_id, dataset_root, policy_flags, env_flags)
+    # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
+    info = _evaluate(args, [*env_flags, "--env.placement=eval25"] if args.recipe.placement else env_flags)
+    eval_dir = args.output / "eval"
     videos = sorted(eval_dir.rglob("*.mp4"))
     result = {
         "task": args.task,
+        "policy_type": args.policy_type,
         "policy_args": [*policy_flags, *args.policy_arg],
+        "cameras": list(args.cameras),
         "learning_rate": args.lr,
         "episodes": args.episodes,
         "steps": args.steps,
@@ -264,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         "num_points": args.num_points,
         "object_point_share": args.object_point_share,
         "train_seed": args.seed,
-        "success_rate_percent": success,
+        "success_rate_percent": info.get("overall", info).get("pc_success"),
         "eval_episodes": args.eval_episodes,
         "eval_seeds": [EVAL_SEED, EVAL_SEED + args.eval_episodes - 1],
         "episode_successes": _episode_successes(info),
@@ -272,11 +331,13 @@ def main(argv: list[str] | None = None) -> int:
         "data_loading_share_of_update": _logged_data_loading_share(args.output / "train.log"),
         "video": str(videos[0]) if videos else None,
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
-        "contacts": contact_summary(episode_log, range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
+        "contacts": contact_summary(args.output / "eval_episodes.jsonl", range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
         "minutes": round((time.perf_counter() - started) / 60, 1),
         "reused_training": bool(args.reuse_training),
     }
-    (args.output / "result.json").write_text(json.dumps(result, indent=2))
+    partial = args.output / "result.json.partial"
+    partial.write_text(json.dumps(result, indent=2))
+    partial.replace(args.output / "result.json")
     print(json.dumps(result))
     return 0
 
