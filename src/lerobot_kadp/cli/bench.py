@@ -81,6 +81,23 @@ def _add_data_loading_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0)
 
 
+def _add_rtc_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "rtc", help="success, smoothness and time to finish on kadp_sim: sync vs RTC at injected inference delays"
+    )
+    parser.add_argument("--checkpoint", required=True, metavar="PRETRAINED_MODEL",
+                        help="a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+    parser.add_argument("--task", default="PickCube-v0", help="the kadp_sim task")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per mode and delay (the same seeds each)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument("--episode-steps", type=int, default=None, help="step limit of an episode (default: the task's)")
+    parser.add_argument("--delays", type=int, nargs="+", default=None, help="injected inference delays, control periods "
+                        "(default: 0 1 2 3)")
+    parser.add_argument("--modes", nargs="+", default=None, choices=["sync", "rtc"], help="default: both")
+    parser.add_argument("--execution-horizon", type=int, default=None,
+                        help="RTC leftover length (default: LeRobot's --inference.rtc.execution_horizon default)")
+
+
 def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> list[str]:
     from gym_kadp import TASKS
 
@@ -104,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_experts_parser(subparsers)
     _add_policy_parser(subparsers)
     _add_data_loading_parser(subparsers)
+    _add_rtc_parser(subparsers)
     args = parser.parse_args(argv)
     import torch
 
@@ -195,6 +213,34 @@ def main(argv: list[str] | None = None) -> int:
             batch_size=args.batch_size, steps=args.steps, warmup=args.warmup, seed=args.seed, robot=args.robot,
         )
         text = format_data_loading_table(figures)
+    elif args.benchmark == "rtc":
+        from lerobot_kadp.benchmarks.policy import missing_checkpoint_files
+        from lerobot_kadp.benchmarks.rtc import (
+            DEFAULT_DELAYS,
+            MODES,
+            delay_problem,
+            format_rtc_table,
+            run_rtc_benchmark,
+        )
+
+        _checked_tasks(parser, [args.task])
+        missing = missing_checkpoint_files(args.checkpoint)
+        if missing:
+            parser.error(f"--checkpoint {args.checkpoint} lacks {missing}; "
+                         "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+        if args.episodes < 1 or (args.episode_steps is not None and args.episode_steps < 1):
+            parser.error("--episodes and --episode-steps must be >= 1")
+        if args.execution_horizon is not None and args.execution_horizon < 1:
+            parser.error("--execution-horizon must be >= 1")
+        delays = tuple(args.delays or DEFAULT_DELAYS)
+        problem = delay_problem(args.checkpoint, delays)
+        if problem:
+            parser.error(problem)
+        figures = run_rtc_benchmark(
+            args.checkpoint, task=args.task, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
+            delays=delays, modes=tuple(args.modes or MODES), execution_horizon=args.execution_horizon,
+        )
+        text = format_rtc_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands
         parser.error(f"unknown benchmark {args.benchmark}")
 

@@ -23,20 +23,33 @@ same in every space.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from diffusers import DDIMScheduler
 from torch import Tensor
 
-from lerobot_kadp.policy.configuration_kadp import ACTION_SPACES
-from lerobot_kadp.policy.gripper_channel import GripperRidingDenoiser, Network, noisy_channel
-from lerobot_kadp.policy.kinematic_diffusion import KinematicDiffusion, make_schedulers
 from lerobot_kadp.kinematics import RobotKinematics, load_robot
 from lerobot_kadp.kinematics.description import END_EFFECTOR_NODE_SET
-from lerobot_kadp.kinematics.end_effector import frame_points_to_pose, pose_to_frame_points
+from lerobot_kadp.kinematics.end_effector import (
+    frame_points_to_pose,
+    pose_to_frame_points,
+)
+from lerobot_kadp.policy.configuration_kadp import ACTION_SPACES
+from lerobot_kadp.policy.gripper_channel import (
+    GripperRidingDenoiser,
+    Network,
+    noisy_channel,
+)
+from lerobot_kadp.policy.kinematic_diffusion import KinematicDiffusion, make_schedulers
 from lerobot_kadp.policy.normalization import JointNormalizer, WorkspaceNormalizer
+
+if TYPE_CHECKING:
+    from lerobot_kadp.policy.rtc_inpainting import ChunkPrefix
 
 @dataclass(frozen=True)
 class DiffusionSettings:
@@ -87,6 +100,7 @@ class ActionSpace:
 
     name: str
     dim: int
+    _inpainting: ChunkPrefix | None = None
 
     def __init__(self, diffusion: DiffusionSettings) -> None:
         self.diffusion = diffusion
@@ -116,13 +130,35 @@ class ActionSpace:
         arm_target, arm_noisy = self._arm_training_pair(targets[..., :-1], joints, timesteps)
         return torch.cat([arm_target, gripper], dim=-1), torch.cat([arm_noisy, gripper_noisy], dim=-1)
 
-    def sample(self, network: Network, tokens: Tensor, noise: Tensor, current_joints: np.ndarray) -> SampledChunk:
-        """Denoise ``noise`` (:meth:`noise_shape`) into a chunk, warm-started from ``current_joints`` (B, J)."""
+    def sample(
+        self, network: Network, tokens: Tensor, noise: Tensor, current_joints: np.ndarray,
+        prefix: ChunkPrefix | None = None,
+    ) -> SampledChunk:
+        """Denoise ``noise`` (:meth:`noise_shape`) into a chunk, warm-started from ``current_joints`` (B, J).
+
+        ``prefix`` (real-time chunking, :mod:`lerobot_kadp.policy.rtc_inpainting`) inpaints
+        every step's clean prediction, arm and gripper, with the previous chunk's leftover;
+        None samples exactly as without it, unless an :meth:`inpainting` block set one.
+        """
+        prefix = prefix if prefix is not None else self._inpainting
         denoiser = GripperRidingDenoiser(
-            network, tokens, noise[..., -1:], self.sample_scheduler, self.diffusion.num_inference_steps
+            network, tokens, noise[..., -1:], self.sample_scheduler, self.diffusion.num_inference_steps, prefix
         )
-        joints, command_error, prediction_error = self._sample_arm(denoiser, noise[..., :-1], current_joints)
+        joints, command_error, prediction_error = self._sample_arm(denoiser, noise[..., :-1], current_joints, prefix)
         return SampledChunk(joints, denoiser.gripper, command_error, prediction_error)
+
+    @contextmanager
+    def inpainting(self, prefix: ChunkPrefix | None) -> Iterator[None]:
+        """Every chunk :meth:`sample` draws inside the block is inpainted with ``prefix``.
+
+        The way real-time chunking reaches the sampling through the networks' ``generate``,
+        which knows nothing of it; None (or leaving the block) restores plain sampling.
+        """
+        previous, self._inpainting = self._inpainting, prefix
+        try:
+            yield
+        finally:
+            self._inpainting = previous
 
     def training_report(self, prediction: Tensor, target: Tensor) -> dict[str, float]:
         """Figures for lerobot-train's log beyond the loss (none by default)."""
@@ -133,18 +169,28 @@ class ActionSpace:
         return arm, self.train_scheduler.add_noise(arm, torch.randn_like(arm), timesteps)
 
     def _sample_arm(
-        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray
+        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray,
+        prefix: ChunkPrefix | None = None,
     ) -> tuple[Tensor, Tensor | None, Tensor | None]:
+        """(joints (B, H, J), command IK error (B,) | None, prediction IK error (B,) | None) of a
+        chunk denoised from the arm ``noise``, inpainted with ``prefix`` when given."""
         raise NotImplementedError
 
-    def _plain_ddim(self, denoiser: GripperRidingDenoiser, noise: Tensor) -> Tensor:
-        """Plain DDIM over the arm features (the baselines' spaces); returns the clean sample."""
+    def _plain_ddim(self, denoiser: GripperRidingDenoiser, noise: Tensor, prefix: ChunkPrefix | None = None) -> Tensor:
+        """Plain DDIM over the arm features (the baselines' spaces); returns the clean sample.
+
+        With ``prefix`` each step's clean prediction is inpainted with :meth:`encode` of its joints.
+        """
         scheduler = DDIMScheduler.from_config(self.sample_scheduler.config)
         scheduler.set_timesteps(self.diffusion.num_inference_steps)
+        target = None if prefix is None else self.encode(prefix.joints)
         sample = noise
         for t in scheduler.timesteps:
             timesteps = torch.full((noise.shape[0],), int(t), dtype=torch.long)
-            sample = scheduler.step(denoiser(sample, timesteps), t, sample).prev_sample
+            clean = denoiser(sample, timesteps)
+            if prefix is not None:
+                clean = prefix.blend(clean, target)
+            sample = scheduler.step(clean, t, sample).prev_sample
         return sample
 
 
@@ -198,11 +244,12 @@ class NodeSpace(ActionSpace):
         return arm, noisy.flatten(-2)
 
     def _sample_arm(
-        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray
+        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray,
+        prefix: ChunkPrefix | None = None,
     ) -> tuple[Tensor, Tensor | None, Tensor | None]:
         batch, horizon = noise.shape[:2]
         inner = noise.reshape(self.kinematic_diffusion.noise_shape(batch, horizon))
-        result = self.kinematic_diffusion.sample(denoiser, current_joints, horizon, noise=inner)
+        result = self.kinematic_diffusion.sample(denoiser, current_joints, horizon, noise=inner, prefix=prefix)
         return result.joints, result.ik_error, result.prediction_ik_error
 
     def training_report(self, prediction: Tensor, target: Tensor) -> dict[str, float]:
@@ -231,9 +278,10 @@ class JointSpace(ActionSpace):
         return self.normalizer.denormalize(features.clamp(-1.0, 1.0))
 
     def _sample_arm(
-        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray
+        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray,
+        prefix: ChunkPrefix | None = None,
     ) -> tuple[Tensor, Tensor | None, Tensor | None]:
-        return self.decode(self._plain_ddim(denoiser, noise)), None, None
+        return self.decode(self._plain_ddim(denoiser, noise, prefix)), None, None
 
 
 class PoseSpace(ActionSpace):
@@ -271,8 +319,15 @@ class PoseSpace(ActionSpace):
             parts.append(self.normalizer.normalize(joints)[..., j : j + 1])
         return torch.cat(parts, dim=-1)
 
-    def decode(self, features: Tensor, current_joints: np.ndarray) -> tuple[Tensor, Tensor]:
-        """(joints (B, T, J), IK residual (B,) metres) of generated pose features."""
+    def decode(
+        self, features: Tensor, current_joints: np.ndarray, prefix: ChunkPrefix | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """(joints (B, T, J), IK residual (B,) metres) of generated pose features.
+
+        The IK is chained along the chunk from ``current_joints`` (B, J); with a real-time
+        chunking ``prefix`` its held steps start from the prefix's own joints instead
+        (:meth:`~lerobot_kadp.policy.rtc_inpainting.ChunkPrefix.solve_in_segments`).
+        """
         features = features.detach().cpu().double()
         position = self.workspace.denormalize(features[..., :3])
         points = pose_to_frame_points(position, features[..., 3:9], self.axis_length)
@@ -281,20 +336,29 @@ class PoseSpace(ActionSpace):
             j = self.redundant_joint
             scale, center = self.normalizer.half_range[j].double(), self.normalizer.center[j].double()
             pinned_values = features[..., 9].clamp(-1.0, 1.0) * scale + center
-        result = self.frame.ik(
-            points.numpy(), q_init=np.asarray(current_joints, dtype=np.float64), chain=True,
-            pinned_joint=self.redundant_joint,
-            pinned_values=None if pinned_values is None else pinned_values.numpy(),
-        )
+        points, pins = points.numpy(), None if pinned_values is None else pinned_values.numpy()
+
+        def solve(steps: slice, start: np.ndarray, chain: bool) -> tuple[np.ndarray, np.ndarray]:
+            result = self.frame.ik(
+                points[:, steps], q_init=start, chain=chain, pinned_joint=self.redundant_joint,
+                pinned_values=None if pins is None else pins[:, steps],
+            )
+            return result.q, result.residual
+
+        if prefix is None:
+            q, residual = solve(slice(None), np.asarray(current_joints, dtype=np.float64), True)
+        else:
+            q, residual = prefix.solve_in_segments(solve, current_joints)
         return (
-            torch.as_tensor(result.q, dtype=torch.float32),
-            torch.as_tensor(result.residual.mean(axis=-1), dtype=torch.float32),
+            torch.as_tensor(q, dtype=torch.float32),
+            torch.as_tensor(residual.mean(axis=-1), dtype=torch.float32),
         )
 
     def _sample_arm(
-        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray
+        self, denoiser: GripperRidingDenoiser, noise: Tensor, current_joints: np.ndarray,
+        prefix: ChunkPrefix | None = None,
     ) -> tuple[Tensor, Tensor | None, Tensor | None]:
-        joints, error = self.decode(self._plain_ddim(denoiser, noise), current_joints)
+        joints, error = self.decode(self._plain_ddim(denoiser, noise, prefix), current_joints, prefix)
         return joints, error, error
 
 

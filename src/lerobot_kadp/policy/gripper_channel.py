@@ -10,12 +10,16 @@ and turned back into a command.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 from torch import Tensor
 
 from lerobot_kadp.kinematics.command_limits import GRIPPER_CLOSE_THRESHOLD
+
+if TYPE_CHECKING:  # rtc_inpainting imports this module
+    from lerobot_kadp.policy.rtc_inpainting import ChunkPrefix
 
 Network = Callable[[Tensor, Tensor, Tensor], Tensor]
 """(noisy chunk (B, T, D + 1), timesteps (B,), observation tokens) -> predicted clean chunk."""
@@ -44,11 +48,15 @@ class GripperRidingDenoiser:
     and is stepped by its own DDIM scheduler (same configuration, same timesteps) right
     after the shared prediction. DDIM's step is elementwise, so this is the step the whole
     concatenated chunk would take.
+
+    With a real-time-chunking ``prefix`` the channel's predicted clean value is inpainted
+    with the previous chunk's gripper before each step, as the arm's is by its loop.
     """
 
     def __init__(self, network: Network, tokens: Tensor, gripper_noise: Tensor, template: DDIMScheduler,
-                 num_inference_steps: int) -> None:
+                 num_inference_steps: int, prefix: ChunkPrefix | None = None) -> None:
         self.network = network
+        self.prefix = prefix
         self.tokens = tokens
         self.device = tokens.device
         self.gripper = gripper_noise.to(torch.float32)
@@ -60,5 +68,8 @@ class GripperRidingDenoiser:
         batch, horizon = arm.shape[:2]
         sample = torch.cat([arm.reshape(batch, horizon, -1), self.gripper], dim=-1)
         prediction = self.network(sample.to(self.device), timesteps.to(self.device), self.tokens).cpu().float()
-        self.gripper = self.scheduler.step(prediction[..., -1:], int(timesteps[0]), self.gripper).prev_sample
+        gripper = prediction[..., -1:]
+        if self.prefix is not None:
+            gripper = self.prefix.blend(gripper, self.prefix.gripper_channel)
+        self.gripper = self.scheduler.step(gripper, int(timesteps[0]), self.gripper).prev_sample
         return prediction[..., :-1].reshape(arm.shape)

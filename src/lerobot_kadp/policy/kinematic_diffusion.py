@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -27,6 +28,9 @@ from diffusers import DDIMScheduler, DDPMScheduler
 
 from lerobot_kadp.kinematics import RobotKinematics
 from lerobot_kadp.policy.normalization import JointNormalizer, WorkspaceNormalizer
+
+if TYPE_CHECKING:
+    from lerobot_kadp.policy.rtc_inpainting import ChunkPrefix
 
 Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """(noisy normalised nodes (B, T, N, 3), timesteps (B,)) -> predicted A_0, same shape."""
@@ -136,6 +140,7 @@ class KinematicDiffusion:
         horizon: int,
         generator: torch.Generator | None = None,
         noise: torch.Tensor | None = None,
+        prefix: ChunkPrefix | None = None,
     ) -> SampleResult:
         """Generate a node trajectory of ``horizon`` steps per batch element.
 
@@ -143,6 +148,11 @@ class KinematicDiffusion:
             denoise: the network, conditioned on the observation already.
             current_joints: (B, J) radians; warm start of the first IK of the chunk.
             noise: optional initial noise of :meth:`noise_shape`, for reproducibility.
+            prefix: real-time chunking's prefix (:mod:`lerobot_kadp.policy.rtc_inpainting`):
+                at every step the clean prediction is inpainted with it where the iterate
+                lives, the IK'd normalised joints under constraints (so A_k = FK(q_k)
+                stays a configuration), the nodes FK(prefix joints) without; the final IK
+                of the held steps starts at the prefix's joints. None: plain sampling.
         """
         current_joints = np.asarray(current_joints, dtype=np.float64)
         batch = current_joints.shape[0]
@@ -155,6 +165,7 @@ class KinematicDiffusion:
         chain = True
         prediction_residual = None
         last = len(scheduler.timesteps) - 1
+        target = None if prefix is None else self._prefix_target(prefix)
         for index, t in enumerate(scheduler.timesteps):
             nodes_t = self.nodes_of(sample) if self.constrained else sample
             timesteps = torch.full((batch,), int(t), dtype=torch.long)
@@ -166,8 +177,12 @@ class KinematicDiffusion:
                     prediction_residual = residual
                 q_init, chain = q_hat, False
                 u0_hat = self.joints.normalize(torch.as_tensor(q_hat, dtype=torch.float32))
+                if prefix is not None:
+                    u0_hat = prefix.blend(u0_hat, target)
                 sample = scheduler.step(u0_hat, t, sample).prev_sample
             else:
+                if prefix is not None:
+                    prediction = prefix.blend(prediction, target)
                 sample = scheduler.step(prediction, t, sample).prev_sample
         if self.constrained:
             # The last DDIM step lands on q0_hat: A_0 = FK(q_0) is feasible by construction,
@@ -176,7 +191,12 @@ class KinematicDiffusion:
             q_init, chain = self.joints.denormalize(sample).double().numpy(), False
         else:
             final_nodes = sample
-        q_final, residual = self._solve_ik(final_nodes, q_init, chain=chain)
+        if prefix is not None and not self.constrained:
+            q_final, residual = prefix.solve_in_segments(
+                lambda steps, start, chained: self._solve_ik(final_nodes[:, steps], start, chain=chained), q_init
+            )
+        else:
+            q_final, residual = self._solve_ik(final_nodes, q_init, chain=chain)
         if prediction_residual is None:
             prediction_residual = residual
         return SampleResult(
@@ -185,3 +205,10 @@ class KinematicDiffusion:
             ik_error=torch.as_tensor(residual.mean(axis=-1), dtype=torch.float32),
             prediction_ik_error=torch.as_tensor(prediction_residual.mean(axis=-1), dtype=torch.float32),
         )
+
+    def _prefix_target(self, prefix: ChunkPrefix) -> torch.Tensor:
+        """The prefix where the iterate lives: normalised joints (B, H, J) under constraints,
+        normalised nodes FK(joints) (B, H, N, 3) without."""
+        if self.constrained:
+            return self.joints.normalize(prefix.joints)
+        return self.workspace.normalize(self.robot.fk(prefix.joints))

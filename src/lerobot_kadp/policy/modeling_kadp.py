@@ -54,6 +54,7 @@ from lerobot_kadp.policy.gripper_channel import channel_to_command
 from lerobot_kadp.policy.kadp_networks import KADPModel
 from lerobot_kadp.kinematics import RobotKinematics
 from lerobot_kadp.policy.model_card import kadp_model_card
+from lerobot_kadp.policy.rtc_inpainting import prefix_from_leftover
 
 logger = logging.getLogger(__name__)
 
@@ -191,9 +192,19 @@ class KADPPolicy(PreTrainedPolicy):
             self._queues[ACTION].extend(chunk.transpose(0, 1))
         return self._queues[ACTION].popleft()
 
+    def supports_rtc(self) -> bool:
+        """Real-time chunking: ``lerobot-rollout --inference.type=rtc`` may drive this policy
+        (:meth:`predict_action_chunk` takes ``inference_delay`` and ``prev_chunk_left_over``)."""
+        return True
+
     @torch.no_grad()
     def predict_action_chunk(
-        self, batch: dict[str, Tensor], noise: Tensor | None = None, generator: torch.Generator | None = None
+        self,
+        batch: dict[str, Tensor],
+        noise: Tensor | None = None,
+        generator: torch.Generator | None = None,
+        inference_delay: int = 0,
+        prev_chunk_left_over: Tensor | None = None,
     ) -> Tensor:
         """The ``n_action_steps`` actions (B, n_action_steps, J + 1) to execute from the current step on.
 
@@ -208,6 +219,21 @@ class KADPPolicy(PreTrainedPolicy):
         Observations are (B, T_o, ...) or, for a single step, (B, ...) (repeated). The IK
         warm start is the latest observed configuration. ``noise`` (see
         :meth:`noise_shape`) or ``generator`` make the result reproducible.
+
+        Real-time chunking (``lerobot-rollout --inference.type=rtc``): ``prev_chunk_left_over``
+        (T, J + 1) or (B, T, J + 1) is the last chunk's unexecuted rows as this method
+        returned them, and the first ``inference_delay`` actions of the new chunk follow
+        them (inpainted during sampling in the action space's own diffused space, see
+        :mod:`~lerobot_kadp.policy.rtc_inpainting`), the next ``inference_delay`` are
+        released towards the new plan. The rate limit then chains from the leftover's
+        first row instead of the observed joints, so that the actions LeRobot executes
+        (from row ``inference_delay`` on) continue the leftover rows the robot executed
+        meanwhile. With the defaults (0, None) the chunk is exactly the one without RTC.
+
+        Raises:
+            ValueError: a batch, ``noise``, ``inference_delay`` (outside ``[0, n_action_steps]``)
+                or ``prev_chunk_left_over`` of the wrong shape, naming the one expected.
+            TypeError: an ``inference_delay`` that is no integer, a leftover that is no tensor.
         """
         start_time = time.perf_counter()
         clouds, states, joints = self._observation_inputs(batch)
@@ -217,16 +243,24 @@ class KADPPolicy(PreTrainedPolicy):
         noise = noise.detach().cpu().to(torch.float32)
         if tuple(noise.shape) != self.noise_shape(batch_size):
             raise ValueError(f"noise must have shape {self.noise_shape(batch_size)}, got {tuple(noise.shape)}")
+        prefix = prefix_from_leftover(
+            prev_chunk_left_over, inference_delay, batch_size=batch_size, horizon=self.config.horizon,
+            first_executed=self.config.n_obs_steps - 1, chunk_length=self.config.n_action_steps,
+            lower=self._lower, upper=self._upper,
+        )
         current = joints[:, -1].detach().cpu().double().numpy()
         current = np.clip(current, self.robot.lower, self.robot.upper)
-        chunk = self.model.generate(clouds, states, noise, current)
+        with self.action_space.inpainting(prefix):
+            chunk = self.model.generate(clouds, states, noise, current)
         arm, gripper = chunk.joints, chunk.gripper
         command_error_m, prediction_error_m = chunk.command_ik_error, chunk.prediction_ik_error
         start = self.config.n_obs_steps - 1
         executed = slice(start, start + self.config.n_action_steps)
+        # The rate limit's chain starts at the robot's joints, or under RTC at the leftover's
+        # first row: the command due next, already limited from the ones before it.
+        reference = torch.as_tensor(current, dtype=torch.float32) if prefix is None else prefix.joints[:, start]
         arm = safe_joint_chunk(
-            arm[:, executed].float(), self._lower, self._upper, self._max_step,
-            reference=torch.as_tensor(current, dtype=torch.float32),
+            arm[:, executed].float(), self._lower, self._upper, self._max_step, reference=reference,
         )
         gripper = channel_to_command(gripper[:, executed])
         self.last_command_ik_error_mm = _millimetres(command_error_m)
