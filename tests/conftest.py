@@ -1,6 +1,7 @@
 """Shared fixtures: kinematics objects are built once per test session (about 1 s each), a
-calibration folder for LeRobot's devices (kadp_sim, kadp_expert), kept out of HOME, and one
-two-episode PickCube recording that the data-reading tests share (read only)."""
+calibration folder for LeRobot's devices (kadp_sim, kadp_expert), kept out of HOME, one
+two-episode PickCube recording that the data-reading tests share (read only) and one tiny
+untrained point-cloud checkpoint (read only)."""
 
 from __future__ import annotations
 
@@ -30,3 +31,11 @@ def pick_recording(tmp_path_factory) -> Path:
     done = collect(root, "--episodes", "2")
     assert done.returncode == 0, done.stderr
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """:func:`helpers.checkpoints.save_tiny_checkpoint`, once per session; read only."""
+    from helpers.checkpoints import save_tiny_checkpoint
+
+    return save_tiny_checkpoint(tmp_path_factory.mktemp("tiny_checkpoint") / "pretrained_model")

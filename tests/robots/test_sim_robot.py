@@ -22,7 +22,6 @@ import torch
 os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported, as gym_kadp does
 
 import gymnasium as gym  # noqa: E402
-from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 from lerobot.processor import PolicyProcessorPipeline  # noqa: E402
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
@@ -37,7 +36,7 @@ from lerobot_kadp.robots.kadp_sim.config_kadp_sim import (  # noqa: E402
     KADPSimCameraConfig,
     KADPSimRobotConfig,
 )
-from lerobot_kadp.policy.configuration_kadp import POINTCLOUD_KEY, KADPConfig  # noqa: E402
+from lerobot_kadp.policy.configuration_kadp import POINTCLOUD_KEY  # noqa: E402
 from lerobot_kadp.policy.depth_pointcloud import DepthToPointCloudProcessorStep  # noqa: E402
 from lerobot_kadp.cli.add_depth_step import main  # noqa: E402
 from lerobot_kadp.robots.kadp_sim.kadp_sim import IMAGE_PREFIX, KADPSimRobot, depth_step  # noqa: E402
@@ -263,32 +262,12 @@ def test_bad_settings_and_misuse_say_what_was_expected(calibration_dir):
 
 
 # ---------------------------------------------------------------------------- deployment
-NUM_POINTS = 64
+from helpers.checkpoints import TINY_CHECKPOINT_POINTS as NUM_POINTS  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory) -> Path:
-    """A small KADP policy saved as lerobot-train saves one (weights, config, both pipelines).
-
-    Untrained: the rollout test checks the plumbing and the safety of what reaches the
-    robot, not the policy's skill; it is made in-process, a 2-step lerobot-train run would
-    cost this file a minute.
-    """
-    from lerobot_kadp.policy.modeling_kadp import KADPPolicy
-    from lerobot_kadp.policy.processor_kadp import make_kadp_pre_post_processors
-
-    folder = tmp_path_factory.mktemp("checkpoint") / "pretrained_model"
-    config = KADPConfig(
-        device="cpu", down_dims=(32, 64), encoder_out_dim=32,
-        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (8,)),
-                        POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (NUM_POINTS, 3))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (8,))},
-    )
-    torch.manual_seed(0)
-    KADPPolicy(config).save_pretrained(folder)
-    for pipeline in make_kadp_pre_post_processors(config):
-        pipeline.save_pretrained(folder)
-    return folder
+@pytest.fixture
+def checkpoint(tiny_checkpoint) -> Path:
+    return tiny_checkpoint
 
 
 def test_add_depth_step_writes_a_deployable_copy(checkpoint, tmp_path, calibration_dir, capsys):
