@@ -14,7 +14,7 @@ import math
 from helpers.cli import run, script
 from helpers.cli import collect
 
-from lerobot_kadp.benchmarks.policy import KADP_VARIANTS, REFERENCE, known_variants
+from lerobot_kadp.benchmarks.policy_variants import KADP_VARIANTS, REFERENCE, known_variants
 
 TINY = ("--steps", "2", "--chunks", "2", "--warmup", "1", "--batch-size", "2", "--frames", "12")
 
@@ -117,7 +117,9 @@ def _saved_kadp(folder) -> dict:
 def test_a_trained_checkpoint_is_timed_with_its_own_weights(tmp_path):
     import torch
 
-    from lerobot_kadp.benchmarks.policy import TRAINED, collect_env_episodes, load_trained_kadp, measure, sample_batches
+    from lerobot_kadp.benchmarks.policy import measure
+    from lerobot_kadp.benchmarks.policy_batches import collect_env_episodes, sample_batches
+    from lerobot_kadp.benchmarks.policy_variants import TRAINED, load_trained_kadp
 
     saved = _saved_kadp(tmp_path / "model")
     done = run(

@@ -114,7 +114,7 @@ def run_data_loading_benchmark(
     """
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    from lerobot_kadp.benchmarks.policy import BenchedPolicy, preset_optimizer
+    from lerobot_kadp.benchmarks.policy_variants import BenchedPolicy, preset_optimizer
     from lerobot_kadp.policy.configuration_kadp import KADPConfig
 
     started = time.perf_counter()

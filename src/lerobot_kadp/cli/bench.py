@@ -162,12 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         figures = run_expert_benchmark(tasks, range(args.seeds), env_kwargs, progress=not args.no_progress)
         text = format_expert_table(figures)
     elif args.benchmark == "policy":
-        from lerobot_kadp.benchmarks.policy import (
-            format_policy_table,
-            known_variants,
-            missing_checkpoint_files,
-            run_policy_benchmark,
-        )
+        from lerobot_kadp.benchmarks.policy import format_policy_table, run_policy_benchmark
+        from lerobot_kadp.benchmarks.policy_variants import known_variants, missing_checkpoint_files
 
         variants = args.variants or known_variants()
         unknown = sorted(set(variants) - set(known_variants()))
@@ -214,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         text = format_data_loading_table(figures)
     elif args.benchmark == "rtc":
-        from lerobot_kadp.benchmarks.policy import missing_checkpoint_files
+        from lerobot_kadp.benchmarks.policy_variants import missing_checkpoint_files
         from lerobot_kadp.benchmarks.rtc import (
             DEFAULT_DELAYS,
             MODES,
