@@ -21,13 +21,13 @@ from typing import Any
 
 import torch
 
-from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.lerobot_types import EnvTransition, PolicyAction
 from lerobot.processor import PolicyActionProcessorStep, ProcessorStep, ProcessorStepRegistry, TransitionKey
 from lerobot.utils.constants import OBS_STATE
 
 from lerobot_kadp.kinematics.convention import JointConvention
 from lerobot_kadp.kinematics.registry import get_description
+from lerobot_kadp.policy.feature_preserving_step import FeaturePreservingStep
 
 INPUT_STEP_NAME = "kadp_joint_convention_processor"
 OUTPUT_STEP_NAME = "kadp_joint_command_convention_processor"
@@ -73,7 +73,7 @@ def _fields_of(robot: str) -> dict[str, Any] | None:
 
 @ProcessorStepRegistry.register(INPUT_STEP_NAME)
 @dataclass
-class KADPJointConventionProcessorStep(_ConventionFields, ProcessorStep):
+class KADPJointConventionProcessorStep(FeaturePreservingStep, _ConventionFields, ProcessorStep):
     """``observation.state`` and ``action`` from the robot's convention to radians, opening and command.
 
     Attributes:
@@ -100,11 +100,6 @@ class KADPJointConventionProcessorStep(_ConventionFields, ProcessorStep):
     def get_config(self) -> dict[str, Any]:
         return {**self._convention_config(), "gripper_max_opening": float(self.gripper_max_opening)}
 
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
     @classmethod
     def for_robot(cls, robot: str, gripper_max_opening: float) -> KADPJointConventionProcessorStep | None:
         """The step for ``robot``'s convention; None when it has none (nothing to convert)."""
@@ -114,7 +109,7 @@ class KADPJointConventionProcessorStep(_ConventionFields, ProcessorStep):
 
 @ProcessorStepRegistry.register(OUTPUT_STEP_NAME)
 @dataclass
-class KADPJointCommandConventionProcessorStep(_ConventionFields, PolicyActionProcessorStep):
+class KADPJointCommandConventionProcessorStep(FeaturePreservingStep, _ConventionFields, PolicyActionProcessorStep):
     """Safe commands (radians + gripper command) -> the robot's convention (e.g. degrees, gripper 0-100)."""
 
     def __post_init__(self) -> None:
@@ -125,11 +120,6 @@ class KADPJointCommandConventionProcessorStep(_ConventionFields, PolicyActionPro
 
     def get_config(self) -> dict[str, Any]:
         return self._convention_config()
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
 
     @classmethod
     def for_robot(cls, robot: str) -> KADPJointCommandConventionProcessorStep | None:
