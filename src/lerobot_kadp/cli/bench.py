@@ -98,6 +98,18 @@ def _add_rtc_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="RTC leftover length (default: LeRobot's --inference.rtc.execution_horizon default)")
 
 
+def _add_recording_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "recording", help="kadp-collect's durable episode write vs. LeRobot's writer, seconds per episode"
+    )
+    parser.add_argument("--task", default="PickCube-v0")
+    parser.add_argument("--episodes", type=int, default=3, help="expert episodes each writer writes")
+    parser.add_argument("--num-points", type=int, default=128, help="points per cloud")
+    parser.add_argument("--cameras", default="front,wrist", help="comma-separated cameras recorded as video")
+    parser.add_argument("--image-size", type=int, default=96, help="side of the square camera frames, pixels")
+    parser.add_argument("--seed", type=int, default=0, help="first expert seed")
+
+
 def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> list[str]:
     from gym_kadp import TASKS
 
@@ -121,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_experts_parser(subparsers)
     _add_policy_parser(subparsers)
     _add_data_loading_parser(subparsers)
+    _add_recording_parser(subparsers)
     _add_rtc_parser(subparsers)
     args = parser.parse_args(argv)
     import torch
@@ -237,6 +250,17 @@ def main(argv: list[str] | None = None) -> int:
             delays=delays, modes=tuple(args.modes or MODES), execution_horizon=args.execution_horizon,
         )
         text = format_rtc_table(figures)
+    elif args.benchmark == "recording":
+        from lerobot_kadp.benchmarks.recording import format_recording_table, run_recording_benchmark
+
+        _checked_tasks(parser, [args.task])
+        if args.episodes < 1 or args.num_points < 1 or args.image_size < 1:
+            parser.error("--episodes, --num-points and --image-size must be >= 1")
+        figures = run_recording_benchmark(
+            args.task, episodes=args.episodes, num_points=args.num_points,
+            cameras=tuple(c for c in args.cameras.split(",") if c), image_size=args.image_size, seed=args.seed,
+        )
+        text = format_recording_table(figures)
     else:  # pragma: no cover - argparse rejects unknown sub-commands
         parser.error(f"unknown benchmark {args.benchmark}")
 

@@ -2,8 +2,12 @@
 
 Writes a LeRobotDataset v3 in the layout lerobot-record writes (``observation.state``,
 ``action``, and ``observation.images.<camera>`` for each of ``--cameras``, video by default),
-with ``observation.pointcloud`` unless ``--num-points 0``; successful episodes only. Ends
-with one JSON line: episodes kept, attempts, expert success rate, seconds.
+with ``observation.pointcloud`` unless ``--num-points 0``; successful episodes only. Each
+kept episode is committed in one atomic step, so a recording killed at any instant
+(SIGKILL included) leaves a dataset LeRobot reads, holding every episode reported as
+kept; ``--resume`` completes it. One kadp-collect at a time writes a --root: another is
+refused with exit code 2, naming the writer's PID and command. Ends with one JSON line:
+episodes kept, attempts, expert success rate, seconds.
 """
 
 from __future__ import annotations
@@ -13,7 +17,6 @@ import json
 import signal
 import sys
 from pathlib import Path
-
 
 
 def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature

@@ -6,17 +6,30 @@
 ``run`` records each task's demonstrations once, then trains and evaluates every
 task x variant x seed cell with ``kadp-quickstart`` (the real lerobot-train and lerobot-eval),
 skipping cells whose result file exists, so running the same command again continues the
-grid. ``report`` renders ``results.md`` and a chart from the result files.
+grid. ``report`` renders ``results.md`` and a chart from the result files. Files are
+replaced atomically, so a kill at any instant leaves no half-written result, report or
+chart; one ``run`` at a time per ``--output`` (another is refused with exit code 2).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
-from lerobot_kadp.experiments.grid import grid, run_grid, write_report
+from lerobot_kadp.data.safe_files import WriterBusyError
+from lerobot_kadp.experiments.grid import (
+    CellStillRunningError,
+    grid,
+    run_grid,
+    write_report,
+)
 from lerobot_kadp.experiments.recipes import RECIPES, VARIANTS
+
+
+def _interrupt(signum, frame):  # signal handler signature
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,7 +60,16 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         parser.error(str(error))
     overrides = {name: getattr(args, name) for name in ("steps", "episodes", "eval_episodes") if getattr(args, name)}
-    run_grid(args.output, cells, overrides, progress=not args.no_progress, reuse_training=args.reuse_training)
+    signal.signal(signal.SIGTERM, _interrupt)  # so that the running cell's processes are stopped too
+    try:
+        run_grid(args.output, cells, overrides, progress=not args.no_progress, reuse_training=args.reuse_training)
+    except (WriterBusyError, CellStillRunningError) as error:
+        print(f"kadp-experiment: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"kadp-experiment: interrupted; finished runs are kept in {args.output / 'results'} "
+              "(run the same command again to continue)", file=sys.stderr)
+        return 130
     print(write_report(args.output).read_text())
     return 0
 

@@ -1,25 +1,36 @@
 """Recording scripted-expert demonstrations into a LeRobotDataset (v3).
 
-Only successful episodes are written, each as soon as it ends, so that an interrupted
-recording leaves a dataset with every finished episode. A small sidecar file beside the
-dataset remembers the settings and the next seed, so that running the same command
-again continues the recording instead of overwriting or repeating it.
+Only successful episodes are written, each as soon as it ends and in one atomic step
+(:class:`~lerobot_kadp.data.durable_dataset.DurableDataset`), so that a recording stopped
+at any instant, by SIGKILL too, leaves a dataset LeRobot reads with every episode it
+reported as kept. A small sidecar file in the dataset folder (``kadp_collect.json``,
+committed together with each episode) remembers the settings, the next seed and the seed
+of every kept episode, so that running the same command again continues the recording
+instead of overwriting or repeating it. One process at a time writes a dataset (a lock
+file ``<root>.lock`` beside it).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import numpy as np
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from tqdm import tqdm
 
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
-
+from lerobot_kadp.data.durable_dataset import (
+    DamagedDatasetError,
+    DurableDataset,
+    inspect_dataset,
+)
+from lerobot_kadp.data.safe_files import WriterBusyError, WriterLock
 from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 
 if TYPE_CHECKING:
@@ -97,16 +108,42 @@ def dataset_features(
     return features
 
 
+logger = logging.getLogger(__name__)
+
+
 def _read_progress(root: Path) -> dict | None:
     path = root / PROGRESS_FILE
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _write_progress(root: Path, settings: RecordingSettings, next_seed: int, attempts: int, kept: int) -> None:
-    payload = {"settings": asdict(settings), "next_seed": next_seed, "attempts": attempts, "kept": kept}
-    partial = root / (PROGRESS_FILE + ".partial")
-    partial.write_text(json.dumps(payload, indent=2))
-    partial.replace(root / PROGRESS_FILE)
+@dataclass(frozen=True)
+class Progress:
+    """Where a recording's seeds stand, as its progress file says.
+
+    ``next_seed`` is the first seed not yet tried, ``attempts`` the episodes tried,
+    ``kept`` the successful ones in the dataset and ``kept_seeds`` their seeds in order
+    (None for a recording made before they were noted).
+    """
+
+    next_seed: int
+    attempts: int
+    kept: int
+    kept_seeds: tuple[int, ...] | None
+
+    def after(self, seed: int, kept: bool) -> Progress:
+        """The progress once ``seed`` has been tried, its episode kept or not."""
+        seeds = self.kept_seeds
+        if kept and seeds is not None:
+            seeds = (*seeds, seed)
+        return Progress(seed + 1, self.attempts + 1, self.kept + int(kept), seeds)
+
+    def text(self, settings: RecordingSettings) -> str:
+        """The progress file's content."""
+        payload = {"settings": asdict(settings), "next_seed": self.next_seed, "attempts": self.attempts,
+                   "kept": self.kept}
+        if self.kept_seeds is not None:
+            payload["kept_seeds"] = list(self.kept_seeds)
+        return json.dumps(payload, indent=2)
 
 
 class RecordingError(RuntimeError):
@@ -134,18 +171,52 @@ def recorded_arm(env, task: str):
     return getattr(env.unwrapped, "robot_description", None) or get_description(gym_kadp.task_robot(task))
 
 
+@dataclass
+class Recording:
+    """An open recording: its dataset, settings and :class:`Progress` (the one on disk)."""
+
+    store: DurableDataset
+    settings: RecordingSettings
+    progress: Progress
+
+    def keep(self, frames: Iterator[dict], seed: int) -> None:
+        """Add the successful episode of ``seed`` and the progress that counts it, in one step.
+
+        Raises:
+            Whatever stops the write (then neither is on disk and ``progress`` is unchanged).
+        """
+        after = self.progress.after(seed, kept=True)
+        self.store.append_episode(frames, {PROGRESS_FILE: after.text(self.settings)})
+        self.progress = after
+
+    def skip(self, seed: int) -> None:
+        """Count the failed attempt of ``seed`` in the progress file."""
+        after = self.progress.after(seed, kept=False)
+        self.store.write_sidecar(PROGRESS_FILE, after.text(self.settings))
+        self.progress = after
+
+
 def open_dataset(
     repo_id: str,
     root: Path,
     settings: RecordingSettings,
     resume: bool,
     description=None,
-):
+) -> Recording:
     """Create the dataset, or reopen it to continue; never overwrite an existing one.
 
-    ``description`` (the env's robot) names the features; None keeps the Panda's."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    The caller holds ``root``'s :class:`~lerobot_kadp.data.safe_files.WriterLock`.
+    ``description`` (the env's robot) names the features; None keeps the Panda's. On
+    resume, the episodes the dataset really holds count: a progress file that says more
+    (a recording killed between its writes by an older kadp-collect) is corrected, and
+    the seeds it had already tried are not tried again.
 
+    Raises:
+        RecordingError: an existing dataset without ``resume``, one recorded with other
+            settings, or one LeRobot cannot read (nothing is changed).
+    """
+    store = DurableDataset(repo_id, root)
+    store.recover()
     progress = _read_progress(root)
     if root.exists() and any(root.iterdir()):
         if not resume:
@@ -170,19 +241,78 @@ def open_dataset(
                 f"{root} was recorded with settings {recorded}, not {asdict(settings)}; "
                 "use the same options to continue it"
             )
-        dataset = LeRobotDataset.resume(repo_id, root=root)
-        return dataset, progress["next_seed"], progress["attempts"], progress["kept"]
+        try:
+            held = inspect_dataset(root).episodes
+        except DamagedDatasetError as error:
+            raise RecordingError(
+                f"{root} cannot be continued: {error}. An older kadp-collect killed mid-write leaves such a "
+                "folder; record into a new --root (nothing was changed)"
+            ) from None
+        return Recording(store, settings, _reconciled(root, progress, held))
     state_names, action_names, robot_type = (STATE_NAMES, ACTION_NAMES, "panda") if description is None else (
         feature_names_of(description)
     )
     features = dataset_features(
         settings.num_points, settings.cameras, settings.image_size, settings.video, state_names, action_names
     )
-    dataset = LeRobotDataset.create(
-        repo_id, fps=FPS, features=features, root=root, robot_type=robot_type, use_videos=settings.video
+    recording = Recording(store, settings, Progress(settings.seed_start, 0, 0, ()))
+    store.create(features, FPS, robot_type, settings.video, {PROGRESS_FILE: recording.progress.text(settings)})
+    return recording
+
+
+def _reconciled(root: Path, progress: dict, held: int) -> Progress:
+    """The progress of a dataset that holds ``held`` episodes, from a progress file that may disagree.
+
+    A file that counts more episodes than the dataset holds (an older kadp-collect killed
+    between its two writes) is corrected to what the dataset holds, its next seed kept, so
+    that no seed is tried twice.
+
+    Raises:
+        RecordingError: the dataset holds more episodes than the progress file knows of
+            (their seeds are unknown, so continuing could record one twice).
+    """
+    kept, seeds = int(progress["kept"]), progress.get("kept_seeds")
+    if held > kept:
+        raise RecordingError(
+            f"{root} holds {held} episodes but its {PROGRESS_FILE} counts {kept}: the seeds of the others are "
+            "unknown, so continuing could record a demonstration twice. Record into a new --root"
+        )
+    if held < kept:
+        logger.warning("%s: %s counts %d kept episodes but the dataset holds %d; continuing from the %d it holds "
+                       "(seeds from %d on, none tried again)", root, PROGRESS_FILE, kept, held, held,
+                       progress["next_seed"])
+    return Progress(int(progress["next_seed"]), int(progress["attempts"]), held,
+                    None if seeds is None else tuple(seeds[:held]))
+
+
+def make_recording_env(task: str, num_points: int, cameras: tuple[str, ...], image_size: int,
+                       placement: str | None = None, env_kwargs: dict | None = None) -> gym.Env:
+    """The ``gym_kadp/<task>`` env a recording observes: ``num_points`` per cloud (at least
+    1 is simulated), ``cameras``' RGB frames ``image_size`` pixels square, ``placement``.
+
+    Raises:
+        RecordingError: the env refuses these settings (e.g. an unknown camera).
+    """
+    kwargs = {**(env_kwargs or {}), "num_points": max(num_points, 1)}
+    if cameras:
+        kwargs.update(obs_type="pointcloud_pixels", pixel_cameras=tuple(cameras), image_size=(image_size, image_size))
+    if placement is not None:
+        kwargs["placement"] = placement
+    try:
+        return gym.make(f"gym_kadp/{task}", **kwargs)
+    except ValueError as error:
+        raise RecordingError(str(error)) from None
+
+
+def recording_settings(env: gym.Env, task: str, num_points: int, cameras: tuple[str, ...], image_size: int,
+                       video: bool, placement: str | None, seed_start: int,
+                       expert: ScriptedExpert) -> RecordingSettings:
+    """The settings of a recording of ``env`` (made by :func:`make_recording_env`) by ``expert``."""
+    return RecordingSettings(
+        task, num_points, bool(cameras) and video, ",".join(cameras), placement, seed_start,
+        float(getattr(env.unwrapped, "object_point_share", 0.0)), expert.revision,
+        image_size if cameras else RecordingSettings.image_size,
     )
-    _write_progress(root, settings, settings.seed_start, 0, 0)
-    return dataset, settings.seed_start, 0, 0
 
 
 def record(
@@ -209,12 +339,16 @@ def record(
     image files. ``expert`` replaces the task's registered scripted expert (e.g. one built
     with other settings, for an ablation of the demonstrations).
 
+    One process at a time records into ``root``: the dataset's lock file ``<root>.lock``
+    is held throughout; each kept episode is written with its progress in one atomic step.
+
     Raises:
-        RecordingError: an unknown task or camera, a count below 1, nothing to record, or
-            an existing dataset that cannot be continued with these settings.
+        RecordingError: an unknown task or camera, a count below 1, nothing to record, an
+            existing dataset that cannot be continued with these settings, another live
+            process writing ``root`` (its PID and command named), or an expert frame
+            holding NaN or inf.
     """
-    import gym_kadp  # noqa: F401  (registers the tasks)
-    from gym_kadp.experts.base import run_episode
+    import gym_kadp
     from gym_kadp.experts.registry import make_expert
 
     if task not in gym_kadp.TASKS:
@@ -227,68 +361,84 @@ def record(
     if not num_points and not cameras:
         raise RecordingError("nothing to observe: record a point cloud (--num-points > 0) or cameras (--cameras)")
     expert = expert if expert is not None else make_expert(task)
-    kwargs = dict(env_kwargs or {})
-    kwargs.update(num_points=max(num_points, 1))
-    if cameras:
-        kwargs.update(obs_type="pointcloud_pixels", pixel_cameras=cameras, image_size=(image_size, image_size))
-    if placement is not None:
-        kwargs["placement"] = placement
     try:
-        env = gym.make(f"gym_kadp/{task}", **kwargs)
-    except ValueError as error:
-        raise RecordingError(str(error)) from None
-    share = float(getattr(env.unwrapped, "object_point_share", 0.0))
-    settings = RecordingSettings(
-        task, num_points, bool(cameras) and video, ",".join(cameras), placement, seed_start, share, expert.revision,
-        image_size if cameras else RecordingSettings.image_size,
-    )
-    try:
-        dataset, seed, attempts, kept = open_dataset(repo_id, root, settings, resume, recorded_arm(env, task))
-    except RecordingError:
-        env.close()
-        raise
+        with WriterLock(root):
+            env = make_recording_env(task, num_points, cameras, image_size, placement, env_kwargs)
+            try:
+                settings = recording_settings(env, task, num_points, cameras, image_size, video, placement,
+                                              seed_start, expert)
+                recording = open_dataset(repo_id, root, settings, resume, recorded_arm(env, task))
+                return _record_episodes(env, expert, recording, episodes, max_attempts, progress)
+            finally:
+                env.close()
+    except WriterBusyError as error:
+        raise RecordingError(f"{error} (nothing was changed)") from None
+
+
+def _record_episodes(env, expert: ScriptedExpert, recording: Recording, episodes: int, max_attempts: int | None,
+                     progress: bool) -> dict:
+    """:func:`record`'s loop, run while this process holds the dataset's writer lock."""
+    from gym_kadp.experts.base import run_episode
+
+    settings = recording.settings
     limit = max_attempts if max_attempts is not None else 3 * episodes + 10
     started = time.perf_counter()
     session_attempts = session_kept = 0
-    bar = tqdm(total=episodes, initial=min(kept, episodes), desc=f"{task} demos", unit="ep", disable=not progress)
+    bar = tqdm(total=episodes, initial=min(recording.progress.kept, episodes), desc=f"{settings.task} demos",
+               unit="ep", disable=not progress)
     try:
-        while kept < episodes and session_attempts < limit:
+        while recording.progress.kept < episodes and session_attempts < limit:
+            seed = recording.progress.next_seed
             record_ = run_episode(env, expert, seed=seed, finish_plan=True)
-            seed += 1
-            attempts += 1
             session_attempts += 1
             if record_.success:
-                _write_episode(dataset, record_, env.unwrapped.task_description, settings)
-                kept += 1
+                frames = episode_frames(record_, env.unwrapped.task_description, settings, recording.progress.kept,
+                                        seed)
+                recording.keep(frames, seed)
                 session_kept += 1
                 bar.update(1)
-            _write_progress(root, settings, seed, attempts, kept)
+            else:
+                recording.skip(seed)
             bar.set_postfix(success=f"{session_kept / session_attempts:.0%}", refresh=False)
     finally:
         bar.close()
-        dataset.finalize()
-        env.close()
+    kept, attempts = recording.progress.kept, recording.progress.attempts
     return {
         "episodes_kept": kept,
         "attempts": attempts,
         "expert_success_rate": kept / attempts if attempts else 0.0,
         "seconds": round(time.perf_counter() - started, 1),
-        "root": str(root),
-        "repo_id": repo_id,
+        "root": str(recording.store.root),
+        "repo_id": recording.store.repo_id,
         "complete": kept >= episodes,
     }
 
 
-def _write_episode(dataset, episode, task_description: str, settings: RecordingSettings) -> None:
-    for observation, action in zip(episode.observations, episode.actions):
+def episode_frames(episode, task_description: str, settings: RecordingSettings, episode_index: int,
+                   seed: int) -> Iterator[dict]:
+    """The frames of one expert episode as LeRobot ``add_frame`` dicts (task included).
+
+    ``episode_index`` (the episode's index in the dataset) and ``seed`` only name the frame
+    in an error.
+
+    Raises:
+        RecordingError: a state, action or cloud that holds NaN or inf (nothing of the
+            episode is written).
+    """
+    for frame_index, (observation, action) in enumerate(zip(episode.observations, episode.actions)):
         frame = {
             OBS_STATE: np.asarray(observation["agent_pos"], dtype=np.float32),
             ACTION: np.asarray(action, dtype=np.float32),
-            "task": task_description,
         }
         if settings.num_points:
             frame[POINTCLOUD_KEY] = np.asarray(observation["pointcloud"], dtype=np.float32)
+        for key, values in frame.items():
+            if not np.isfinite(values).all():
+                raise RecordingError(
+                    f"episode {episode_index} (seed {seed}), frame {frame_index}: '{key}' contains NaN or inf; "
+                    f"the {settings.task} expert must produce finite values (nothing of the episode was written)"
+                )
         for camera in settings.cameras:
             frame[f"{OBS_IMAGES}.{camera}"] = observation["pixels"][camera]
-        dataset.add_frame(frame)
-    dataset.save_episode()
+        frame["task"] = task_description
+        yield frame

@@ -3,16 +3,24 @@
 Each cell is one ``kadp-quickstart`` run with the task's recipe: the task's demonstrations
 are recorded once (``<output>/<task>/data``) and shared by every variant and seed, then the
 real ``lerobot-train`` and ``lerobot-eval`` run in a subprocess. A finished cell leaves
-``<output>/results/<task>__<variant>__seed<N>.json`` (written atomically, with the commit,
-seeds, recipe, figures and wall time) and is skipped by later invocations; an interrupted
-cell has no such file and starts over cleanly. After every cell the report
+``<output>/results/<task>__<variant>__seed<N>.json`` (with the commit, seeds, recipe,
+figures and wall time) and is skipped by later invocations; an interrupted cell has no
+such file and starts over cleanly, its recorded demonstrations kept (kadp-collect writes
+them durably). A cell whose run finished while the grid itself was killed before writing
+its result is not run again: its launch file (``<output>/<task>/<cell>.launch.json``)
+names the command, and its finished result is adopted. After every cell the report
 (``<output>/results.md`` and PNG charts) is rendered again from all result files, so
-whatever has finished is always tabulated.
+whatever has finished is always tabulated. Every file the grid writes is replaced
+atomically (a temporary beside it, then ``os.replace``), so none is ever half-written;
+one grid at a time runs in an output folder (``<output>.lock``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -23,7 +31,20 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from lerobot_kadp.experiments.recipes import PAPER_REAL_ROBOT, RECIPES, VARIANTS, variant_slug
+from lerobot_kadp.data.safe_files import (
+    WriterLock,
+    replace_atomically,
+    write_text_atomically,
+)
+from lerobot_kadp.experiments.recipes import (
+    PAPER_REAL_ROBOT,
+    RECIPES,
+    VARIANTS,
+    variant_slug,
+)
+
+RETRAIN_FLAGS = ("--reuse-training", "--overwrite-training")
+"""The cell command's flags that only say whether to train again; the run is the same either way."""
 
 
 @dataclass(frozen=True)
@@ -91,28 +112,120 @@ def quickstart_command(
     return command + [f"--policy-arg={flag}" for flag in VARIANTS[cell.variant]]
 
 
-def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False) -> dict:
-    """Run one cell through kadp-quickstart and write its result file; returns the result."""
-    command = quickstart_command(output, cell, overrides, reuse_training)
-    commit = _commit()  # what the run starts from (an editable install picks up later edits too)
-    started = time.perf_counter()
+def quickstart_result_path(output: Path, cell: Cell) -> Path:
+    """Where a cell's kadp-quickstart run writes its result, at its very end."""
+    return output / cell.task / cell.name / "result.json"
+
+
+def launch_path(output: Path, cell: Cell) -> Path:
+    """The cell's launch file: the command, commit and process group of its unfinished launch."""
+    return output / cell.task / f"{cell.name}.launch.json"
+
+
+class CellStillRunningError(RuntimeError):
+    """An earlier launch of the cell (by a grid that was killed) still runs; the message names its process group."""
+
+
+def _same_run(command: list[str]) -> list[str]:
+    """``command`` by program name and without the retrain flags: equal for the same cell run."""
+    return [Path(command[0]).name, *(arg for arg in command[1:] if arg not in RETRAIN_FLAGS)]
+
+
+def _group_alive(group: int) -> bool:
+    """Whether any process of process group ``group`` still runs."""
+    try:
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def finished_launch(output: Path, cell: Cell, command: list[str]) -> tuple[dict, dict] | None:
+    """(launch, kadp-quickstart result) of the cell's last launch, if it ran ``command`` and finished.
+
+    The result file is removed before every launch, so one that exists (and parses: the
+    run writes it last) came from the launch the launch file describes. None when there is
+    no such launch, it ran another command, or it did not finish.
+    """
+    try:
+        launch = json.loads(launch_path(output, cell).read_text())
+        result = json.loads(quickstart_result_path(output, cell).read_text())
+    except (OSError, ValueError):
+        return None
+    return (launch, result) if _same_run(launch["command"]) == _same_run(command) else None
+
+
+def _launch(output: Path, cell: Cell, command: list[str]) -> tuple[dict, dict]:
+    """Run the cell's kadp-quickstart to its end in its own process group; (launch, its result).
+
+    The group is stopped with the grid when the grid is interrupted (Ctrl-C, SIGTERM); a
+    grid killed outright leaves it running, and its launch file tells the next grid so.
+
+    Raises:
+        CellStillRunningError: the cell's earlier launch still runs.
+        RuntimeError: the run failed (its log named).
+    """
+    previous = launch_path(output, cell)
+    try:
+        group = json.loads(previous.read_text()).get("process_group")
+    except (OSError, ValueError):
+        group = None
+    if group is not None and _group_alive(group):
+        raise CellStillRunningError(
+            f"{cell.name} is still running from an earlier kadp-experiment (process group {group}); wait for it to "
+            f"finish (its result is then adopted) or stop it with `kill -- -{group}`, then run again "
+            f"(if no such run exists, delete {previous})"
+        )
+    quickstart_result_path(output, cell).unlink(missing_ok=True)  # any result from now on is this launch's
     log = output / cell.task / f"{cell.name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("w") as handle:
-        done = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"{cell.name} failed (exit {done.returncode}); see {log}")
-    result = json.loads((output / cell.task / cell.name / "result.json").read_text())
+    launch = {"command": ["kadp-quickstart", *command[1:]],  # by name: the result does not depend on the install
+              "commit": _commit()}  # what the run starts from (an editable install picks up later edits too)
+    started = time.perf_counter()
+    with log.open("a") as handle:
+        handle.write(f"== launch at {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(command)}\n")
+        handle.flush()
+        process = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT, text=True,
+                                   start_new_session=True)
+        try:
+            write_text_atomically(previous, json.dumps({**launch, "process_group": process.pid}, indent=2))
+            returncode = process.wait()
+        except BaseException:
+            with contextlib.suppress(ProcessLookupError):  # the whole group: lerobot-train and its workers too
+                os.killpg(process.pid, signal.SIGTERM)
+            process.wait()
+            raise
+    if returncode != 0:
+        raise RuntimeError(f"{cell.name} failed (exit {returncode}); see {log}")
+    result = json.loads(quickstart_result_path(output, cell).read_text())
+    return {**launch, "wall_minutes": round((time.perf_counter() - started) / 60, 1)}, result
+
+
+def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False) -> dict:
+    """Run one cell through kadp-quickstart and write its result file; returns the result.
+
+    A launch of the same command that finished without its result file being written (the
+    grid was killed in between) is adopted instead of run again.
+
+    Raises:
+        CellStillRunningError: the cell's earlier launch still runs.
+        RuntimeError: the run failed.
+    """
+    command = quickstart_command(output, cell, overrides, reuse_training)
+    finished = finished_launch(output, cell, command)
+    if finished is None:
+        launch, result = _launch(output, cell, command)
+    else:
+        launch, result = finished
+        tqdm.write(f"   {cell.name}: adopting the finished run of an earlier kadp-experiment")
     result.update(
-        variant=cell.variant, experiment_task=cell.task, commit=commit,
-        command=["kadp-quickstart", *command[1:]],  # by name: the result does not depend on where it is installed
-        wall_minutes=round((time.perf_counter() - started) / 60, 1),
+        variant=cell.variant, experiment_task=cell.task, commit=launch["commit"], command=launch["command"],
+        wall_minutes=launch.get("wall_minutes", result.get("minutes")),
     )
-    path = result_path(output, cell)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_suffix(".json.partial")
-    partial.write_text(json.dumps(result, indent=2))
-    partial.replace(path)
+    write_text_atomically(result_path(output, cell), json.dumps(result, indent=2))
+    launch_path(output, cell).unlink(missing_ok=True)  # consumed: a later rerun of the cell launches anew
     return result
 
 
@@ -120,14 +233,20 @@ def run_grid(
     output: Path, cells: list[Cell], overrides: dict[str, int | float], progress: bool = True,
     reuse_training: bool = False,
 ) -> None:
-    """Run every unfinished cell in order, rendering the report after each."""
-    todo = [cell for cell in cells if not result_path(output, cell).is_file()]
-    print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
-    for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
-        tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides, reuse_training))}")
-        result = run_cell(output, cell, overrides, reuse_training)
-        tqdm.write(f"   {cell.name}: {result['success_rate_percent']:.0f}% in {result['wall_minutes']} min")
-        write_report(output)
+    """Run every unfinished cell in order, rendering the report after each.
+
+    Raises:
+        WriterBusyError: another live kadp-experiment runs a grid in ``output``.
+        CellStillRunningError, RuntimeError: see :func:`run_cell`.
+    """
+    with WriterLock(output):
+        todo = [cell for cell in cells if not result_path(output, cell).is_file()]
+        print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
+        for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
+            tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides, reuse_training))}")
+            result = run_cell(output, cell, overrides, reuse_training)
+            tqdm.write(f"   {cell.name}: {result['success_rate_percent']:.0f}% in {result['wall_minutes']} min")
+            write_report(output)
 
 
 def load_results(output: Path) -> list[dict]:
@@ -219,9 +338,7 @@ def write_report(output: Path) -> Path:
     if strips:
         text += "\nOne successful and one failed evaluation episode per run (`examples/video_strips.py`):\n\n"
         text += "".join(f"- [{strip.stem}](strips/{strip.name})\n" for strip in strips)
-    path = output / "results.md"
-    path.write_text(text)
-    return path
+    return write_text_atomically(output / "results.md", text)
 
 
 def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:
@@ -261,9 +378,7 @@ def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:
             axis.set_xlabel("y (m)", fontsize=8)
             axis.set_ylabel("x (m)", fontsize=8)
         figure.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="success")
-        path = output / f"heatmap_{task}.png"
-        figure.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(figure)
+        path = _save_png(figure, output / f"heatmap_{task}.png", dpi=110, bbox_inches="tight")
         heatmaps[task] = path
     return heatmaps
 
@@ -295,7 +410,14 @@ def _success_chart(output: Path, results: list[dict]) -> Path | None:
     axes.set_ylim(0, 105)
     axes.legend(fontsize=7)
     figure.tight_layout()
-    path = output / "success.png"
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _save_png(figure, output / "success.png", dpi=120)
+
+
+def _save_png(figure, path: Path, **savefig_kwargs) -> Path:
+    """Save a matplotlib figure as PNG at ``path`` atomically, then close it; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    try:
+        return replace_atomically(path, lambda temporary: figure.savefig(temporary, format="png", **savefig_kwargs))
+    finally:
+        plt.close(figure)

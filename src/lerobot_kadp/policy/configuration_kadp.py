@@ -225,6 +225,11 @@ class KADPConfig(PreTrainedConfig):
             )
         if self.n_obs_steps < 1:
             raise SettingError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
+        if self.horizon < self.n_obs_steps:
+            raise SettingError(
+                f"horizon must be >= n_obs_steps = {self.n_obs_steps} (the predicted chunk spans the "
+                f"{self.n_obs_steps} observed steps, then those to execute), got {self.horizon}"
+            )
         if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
             raise SettingError(
                 f"n_action_steps must be in [1, horizon - n_obs_steps + 1 = "

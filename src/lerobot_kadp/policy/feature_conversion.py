@@ -10,6 +10,7 @@ runs the same code itself when it is called on raw observations (scripts, benchm
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -66,6 +67,28 @@ class FeatureSettings:
         return {name: list(value) if isinstance(value, tuple) else value for name, value in data.items()}
 
 
+def _first_non_finite(values: Tensor, origin: Mapping[str, Any] | None) -> str:
+    """Where the first NaN or inf of ``values`` (..., J + 1) lies, in words.
+
+    A leading batch dimension is the sample (with its episode and frame when ``origin``
+    holds ``episode_index`` and ``frame_index`` or ``index``, one per sample), a middle one
+    the step (of an action chunk or an observation history), the last the joint or gripper.
+    """
+    *leading, channel = (int(i) for i in (~torch.isfinite(values)).nonzero()[0])
+    value = "the gripper" if channel == values.shape[-1] - 1 else f"joint {channel + 1}"
+    if not leading:
+        return value
+    sample = leading[0]
+    known = [
+        f"{name} {int(origin[key].reshape(-1)[sample])}"
+        for key, name in (("episode_index", "episode"), ("frame_index", "frame"), ("index", "dataset index"))
+        if origin is not None and torch.is_tensor(origin.get(key)) and origin[key].numel() > sample
+    ]
+    where = f"batch sample {sample}" + (f" ({', '.join(known)})" if known else "")
+    steps = [f"step {step} of {size}" for step, size in zip(leading[1:], values.shape[1:-1])]
+    return ", ".join([where, *steps, value])
+
+
 class FeatureConverter:
     """Joints and clouds -> network features, for one :class:`FeatureSettings`.
 
@@ -88,7 +111,7 @@ class FeatureConverter:
         """Width of the observation's arm features: the action space's plus the gripper opening."""
         return self.action_space.dim + 1
 
-    def _checked_joints(self, values: Tensor, key: str) -> Tensor:
+    def _checked_joints(self, values: Tensor, key: str, origin: Mapping[str, Any] | None = None) -> Tensor:
         expected = self.robot.num_joints + 1
         if values.shape[-1] != expected:
             raise ValueError(
@@ -96,7 +119,10 @@ class FeatureConverter:
                 f"+ gripper), got shape {tuple(values.shape)}"
             )
         if not torch.isfinite(values).all():
-            raise ValueError(f"'{key}' contains NaN or inf; expected finite joint angles and gripper values")
+            raise ValueError(
+                f"'{key}' contains NaN or inf at {_first_non_finite(values, origin)}; "
+                "expected finite joint angles and gripper values"
+            )
         return values.float()
 
     def observation_features(self, state: Tensor, cloud: Tensor) -> tuple[Tensor, Tensor]:
@@ -112,9 +138,14 @@ class FeatureConverter:
             cloud = farthest_point_subsample(cloud, self.settings.encoder_points)
         return arm, self.workspace.normalize(cloud)
 
-    def action_features(self, action: Tensor) -> Tensor:
-        """action (..., J + 1) joint targets + gripper command -> (..., D + 1) targets."""
-        action = self._checked_joints(action, "action")
+    def action_features(self, action: Tensor, origin: Mapping[str, Any] | None = None) -> Tensor:
+        """action (..., J + 1) joint targets + gripper command -> (..., D + 1) targets.
+
+        ``origin``: the batch's ``episode_index`` and ``frame_index`` (or ``index``), one per
+        sample, if known. Raises ValueError naming where a NaN or inf is (sample, chunk step,
+        joint; episode and frame when ``origin`` holds them).
+        """
+        action = self._checked_joints(action, "action", origin)
         joints = action[..., : self.robot.num_joints]
         with torch.no_grad():
             arm = self.action_space.encode(joints)
