@@ -37,6 +37,8 @@ from lerobot_kadp.data.safe_files import (
     write_text_atomically,
 )
 from lerobot_kadp.experiments.recipes import (
+    CAMERA_VARIANTS,
+    CAMERAS,
     PAPER_REAL_ROBOT,
     RECIPES,
     VARIANTS,
@@ -92,6 +94,12 @@ def trained_checkpoint(output: Path, cell: Cell) -> Path:
     return output / cell.task / cell.name / "train" / "checkpoints" / "last" / "pretrained_model"
 
 
+def data_folder(output: Path, cell: Cell) -> Path:
+    """The cell's demonstrations: one recording per task shared by its cells, the camera
+    variants' with :data:`CAMERAS` beside the cloud (the same episodes: same seeds and expert)."""
+    return output / cell.task / ("data_cameras" if cell.variant in CAMERA_VARIANTS else "data")
+
+
 def quickstart_command(
     output: Path, cell: Cell, overrides: dict[str, int | float], reuse_training: bool = False
 ) -> list[str]:
@@ -104,9 +112,11 @@ def quickstart_command(
     reuse = reuse_training and (trained_checkpoint(output, cell) / "model.safetensors").is_file()
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
-        "--data", str(output / cell.task / "data"), "--output", str(output / cell.task / cell.name),
+        "--data", str(data_folder(output, cell)), "--output", str(output / cell.task / cell.name),
         "--reuse-training" if reuse else "--overwrite-training",
     ]
+    if cell.variant in CAMERA_VARIANTS:
+        command += ["--cameras", ",".join(CAMERAS)]
     for name, value in overrides.items():
         command += [flags[name], str(value)]
     return command + [f"--policy-arg={flag}" for flag in VARIANTS[cell.variant]]

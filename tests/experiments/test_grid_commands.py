@@ -1,0 +1,28 @@
+"""The command each grid cell runs: the variant's flags, and the demonstrations it shares."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lerobot_kadp.experiments.grid import Cell, data_folder, grid, quickstart_command
+from lerobot_kadp.experiments.recipes import CAMERA_VARIANTS, CAMERAS, VARIANTS
+
+
+def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordings(tmp_path):
+    cloud = Cell("PushButtonElbow-v0", "KADP", 1000)
+    act = Cell("PushButtonElbow-v0", "LeRobot-ACT", 1000)
+    assert data_folder(tmp_path, cloud) == tmp_path / "PushButtonElbow-v0" / "data"
+    assert data_folder(tmp_path, act) == tmp_path / "PushButtonElbow-v0" / "data_cameras"
+    command = quickstart_command(tmp_path, act, {"steps": 10})
+    assert Path(command[0]).name == "kadp-quickstart"
+    assert command[command.index("--cameras") + 1] == ",".join(CAMERAS)
+    assert command[command.index("--data") + 1] == str(data_folder(tmp_path, act))
+    assert "--policy-arg=--policy.type=act" in command and command[command.index("--steps") + 1] == "10"
+    assert "--cameras" not in quickstart_command(tmp_path, cloud, {})
+
+
+def test_every_camera_variant_is_a_known_variant_and_the_grid_accepts_it():
+    assert CAMERA_VARIANTS <= set(VARIANTS)
+    cells = grid(["PushButtonElbow-v0"], sorted(CAMERA_VARIANTS), [1000, 1001])
+    assert len(cells) == 2 * len(CAMERA_VARIANTS)
+    assert {c.variant for c in cells} == CAMERA_VARIANTS
