@@ -26,3 +26,26 @@ def test_every_camera_variant_is_a_known_variant_and_the_grid_accepts_it():
     cells = grid(["PushButtonElbow-v0"], sorted(CAMERA_VARIANTS), [1000, 1001])
     assert len(cells) == 2 * len(CAMERA_VARIANTS)
     assert {c.variant for c in cells} == CAMERA_VARIANTS
+
+
+def test_publish_copies_results_report_and_charts_whole(tmp_path):
+    import json
+    import shutil
+
+    from helpers.cli import run, script
+
+    committed = sorted((Path(__file__).resolve().parents[2] / "docs/results/experiment/results").glob(
+        "PushButtonElbow-v0__*.json"))[:3]
+    grid_folder, dest = tmp_path / "grid", tmp_path / "docs"
+    (grid_folder / "results").mkdir(parents=True)
+    for result in committed:
+        shutil.copy(result, grid_folder / "results" / result.name)
+    done = run(script("kadp-experiment"), "publish", "--output", str(grid_folder), "--dest", str(dest))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert sorted(p.name for p in (dest / "results").iterdir()) == [p.name for p in committed]
+    assert json.loads((dest / "results" / committed[0].name).read_text()) == json.loads(committed[0].read_text())
+    assert "PushButtonElbow-v0" in (dest / "results.md").read_text() and (dest / "success.png").is_file()
+    assert not list(dest.rglob("*.partial"))
+    assert f"copied {len(committed)} results, 0 strips" in done.stdout
+    refused = run(script("kadp-experiment"), "publish", "--output", str(tmp_path / "nothing"), "--dest", str(dest))
+    assert refused.returncode == 2 and "not a kadp-experiment grid" in refused.stderr

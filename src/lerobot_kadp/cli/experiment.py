@@ -2,11 +2,14 @@
 
     kadp-experiment run --tasks PushButtonElbow-v0 --variants KADP DP3-Joint DP3-EE --seeds 1000 1001
     kadp-experiment report
+    kadp-experiment publish --dest docs/results/experiment
 
 ``run`` records each task's demonstrations once, then trains and evaluates every
 task x variant x seed cell with ``kadp-quickstart`` (the real lerobot-train and lerobot-eval),
 skipping cells whose result file exists, so running the same command again continues the
-grid. ``report`` renders ``results.md`` and a chart from the result files. Files are
+grid. ``report`` renders ``results.md`` and a chart from the result files; ``publish`` copies
+the result files, the report, its charts and a slim strip of frames per run into the
+repository's results pages. Files are
 replaced atomically, so a kill at any instant leaves no half-written result, report or
 chart; one ``run`` at a time per ``--output`` (another is refused with exit code 2).
 """
@@ -50,10 +53,22 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--reuse-training", action="store_true",
                      help="an unfinished cell whose training run finished is evaluated again, not retrained")
     commands.add_parser("report", parents=[common], help="render results.md and the chart from the finished runs")
+    publish = commands.add_parser("publish", parents=[common],
+                                  help="copy results, report, charts and strips into the repository's docs")
+    publish.add_argument("--dest", type=Path, default=Path("docs/results/experiment"))
     args = parser.parse_args(argv)
 
     if args.command == "report":
         print(write_report(args.output).read_text())
+        return 0
+    if args.command == "publish":
+        from lerobot_kadp.experiments.publish import publish as publish_grid
+
+        if not (args.output / "results").is_dir():
+            parser.error(f"{args.output} holds no results/ folder: not a kadp-experiment grid")
+        counts = publish_grid(args.output, args.dest)
+        print(f"copied {counts['results']} results, {counts['strips']} strips and {counts['charts']} charts to "
+              f"{args.dest} ({counts['no_run_folder']} results without a run folder here, so without a strip)")
         return 0
     try:
         cells = grid(args.tasks, args.variants, args.seeds)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from lerobot_kadp.data.safe_files import replace_atomically
 from lerobot_kadp.experiments.grid import write_report
 from lerobot_kadp.experiments.strips import strip
 
@@ -19,9 +20,7 @@ STRIP_FRAMES = 4
 
 def _copy(source: Path, target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(target.name + ".partial")
-    shutil.copyfile(source, partial)
-    partial.replace(target)
+    replace_atomically(target, lambda temporary: shutil.copyfile(source, temporary))
 
 
 def publish(grid_folder: Path, destination: Path) -> dict[str, int]:

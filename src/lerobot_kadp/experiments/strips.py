@@ -18,6 +18,8 @@ import av
 import numpy as np
 from PIL import Image, ImageDraw
 
+from lerobot_kadp.data.safe_files import replace_atomically
+
 STRIP_FRAME_WIDTH = 128
 STRIP_COLOURS = 96
 
@@ -63,9 +65,5 @@ def save_slim_png(image: Image.Image, output: Path, frame_width: int | None = No
     if scale < 1.0:
         image = image.resize((round(image.width * scale), round(image.height * scale)), Image.LANCZOS)
     output.parent.mkdir(parents=True, exist_ok=True)
-    partial = output.with_name(output.name + ".partial")
-    image.convert("RGB").quantize(colors=STRIP_COLOURS, method=Image.Quantize.MEDIANCUT).save(
-        partial, format="PNG", optimize=True
-    )
-    partial.replace(output)
-    return output
+    slim = image.convert("RGB").quantize(colors=STRIP_COLOURS, method=Image.Quantize.MEDIANCUT)
+    return replace_atomically(output, lambda temporary: slim.save(temporary, format="PNG", optimize=True))
