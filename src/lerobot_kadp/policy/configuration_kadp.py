@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lerobot.configs import PreTrainedConfig
-from lerobot.configs.types import NormalizationMode
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_kadp.errors import SettingError
 from lerobot_kadp.feature_keys import POINTCLOUD_KEY
+from lerobot_kadp.policy.networks.image_encoder import RGB_CHANNELS, ImageEncoderSettings
 from lerobot_kadp.policy.optimizer import KADPAdamWConfig
 from lerobot_kadp.kinematics.registry import (
     get_description,
@@ -40,6 +41,10 @@ DEFAULT_ROBOT = "panda"
 """The arm of a config that names none, when no dataset names one either."""
 ROBOT_SETTINGS = ("nodes", "gripper_max_opening", "workspace_low", "workspace_high", "kinematic_constraints")
 """Settings whose unset value the arm's description decides."""
+OBSERVATIONS = ("auto", "pointcloud", "cameras", "both")
+"""What the policy conditions on; ``auto`` takes what the dataset has (both when it has both)."""
+CAMERA_PREFIX = f"{OBS_IMAGES}."
+"""Camera ``<name>`` is the feature ``observation.images.<name>``."""
 
 # Sizes per preset: (encoder hidden dims, encoder output dim, U-Net down dims, points the
 # encoder reads; 0 = every point of the cloud). On a CPU the per-point MLP dominates a
@@ -50,15 +55,18 @@ PRESETS: dict[str, tuple[tuple[int, ...], int, tuple[int, ...], int]] = {
 }
 
 
-def _identity_normalization() -> dict[str, NormalizationMode]:
-    """Every feature type passes unchanged: KADP normalises by its own maps.
+def _default_normalization() -> dict[str, NormalizationMode]:
+    """Camera frames by the dataset's per-channel mean and std; everything else unchanged.
 
-    Point cloud and nodes share ONE isotropic workspace map and joints are scaled by
-    their limits; dataset min/max statistics per feature would give the point cloud and
-    the nodes different coordinates and break the consistent 3D frame the method rests on.
+    KADP normalises its own features: point cloud and nodes share ONE isotropic workspace
+    map and joints are scaled by their limits; dataset min/max statistics per feature would
+    give the point cloud and the nodes different coordinates and break the consistent 3D
+    frame the method rests on. Camera frames (LeRobot gives them as float in [0, 1]) are
+    normalised as LeRobot's own image policies do, by LeRobot's normaliser with the
+    dataset's statistics, which the checkpoint's preprocessor keeps.
     """
     return {
-        "VISUAL": NormalizationMode.IDENTITY,
+        "VISUAL": NormalizationMode.MEAN_STD,
         "STATE": NormalizationMode.IDENTITY,
         "ENV": NormalizationMode.IDENTITY,
         "ACTION": NormalizationMode.IDENTITY,
@@ -141,6 +149,27 @@ class KADPConfig(PreTrainedConfig):
             which is a valid "hold still" target.
         num_train_timesteps / num_inference_steps / beta_schedule: DDPM training and DDIM
             sampling schedules; prediction is always the clean sample (DP3, Eq. 8).
+
+    Observation (point cloud and / or RGB cameras; the nodes, the IK and the safety rule
+    are the same whatever the policy sees):
+
+        observation: ``auto`` (default) conditions on what the dataset has: its point
+            cloud, its cameras, or both when it has both; ``pointcloud``, ``cameras`` or
+            ``both`` insist on one (an error names what the dataset has instead). Each
+            observation step gives one state token, one cloud token when a cloud is read,
+            and one token per camera.
+        cameras: the names of the cameras read (``front`` for ``observation.images.front``),
+            in token order; unset, every RGB camera of the dataset.
+        image_resize_shape: (height, width) frames are resized to before cropping; unset,
+            the recorded size.
+        image_crop_ratio / image_crop_shape: frames are cropped to ``image_crop_shape``
+            (height, width) or, when it is unset, to ``image_crop_ratio`` of the (resized)
+            frame (0.9: 86 x 86 of 96 x 96); 1.0 crops nothing. The crop is random in
+            training when ``image_crop_is_random``, centred at inference.
+        image_use_group_norm: GroupNorm instead of the ResNet-18 trunk's BatchNorm.
+        image_shared_encoder: one encoder reads every camera (True) or each camera has its
+            own (False); cameras of different frame sizes need their own.
+        image_keypoints: spatial-softmax keypoints per camera before the token projection.
     """
 
     robot: str | None = None
@@ -176,6 +205,17 @@ class KADPConfig(PreTrainedConfig):
     n_groups: int = 8
     attention_heads: int = 4
 
+    # Observation: point cloud and / or RGB cameras (see the class docstring).
+    observation: str = "auto"
+    cameras: tuple[str, ...] | None = None
+    image_resize_shape: tuple[int, int] | None = None
+    image_crop_ratio: float = 0.9
+    image_crop_shape: tuple[int, int] | None = None
+    image_crop_is_random: bool = True
+    image_use_group_norm: bool = True
+    image_shared_encoder: bool = True
+    image_keypoints: int = 32
+
     num_train_timesteps: int = 100
     num_inference_steps: int = 10
     beta_schedule: str = "squaredcos_cap_v2"
@@ -186,7 +226,7 @@ class KADPConfig(PreTrainedConfig):
     ema_max_decay: float = 0.9999
     ema_update_every: int = 10
 
-    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_identity_normalization)
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_default_normalization)
 
     optimizer_lr: float = 1e-4
     optimizer_betas: tuple[float, float] = (0.95, 0.999)
@@ -290,6 +330,31 @@ class KADPConfig(PreTrainedConfig):
                 f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
                 f"got {self.num_inference_steps}"
             )
+        self._check_image_settings()
+
+    def _check_image_settings(self) -> None:
+        """The observation choice and the image options, on their own (the dataset is checked later)."""
+        if self.observation not in OBSERVATIONS:
+            raise SettingError(f"observation must be one of {OBSERVATIONS}, got {self.observation!r}")
+        if self.cameras is not None:
+            self.cameras = tuple(self.cameras)
+            if not self.cameras or not all(isinstance(name, str) and name and "." not in name for name in self.cameras):
+                raise SettingError(
+                    f"cameras must name one or more cameras, as in observation.images.<name> (e.g. [front,wrist]), "
+                    f"got {self.cameras!r}"
+                )
+            if self.observation == "pointcloud":
+                raise SettingError(f"cameras={list(self.cameras)} is given but observation='pointcloud' reads no camera")
+        for name in ("image_resize_shape", "image_crop_shape"):
+            value = getattr(self, name)
+            if value is not None:
+                if len(value) != 2 or not all(int(v) == v and v >= 1 for v in value):
+                    raise SettingError(f"{name} must be (height, width) in pixels, both >= 1, got {value!r}")
+                setattr(self, name, (int(value[0]), int(value[1])))
+        if not 0.0 < self.image_crop_ratio <= 1.0:
+            raise SettingError(f"image_crop_ratio must be in (0, 1] (1.0: no crop), got {self.image_crop_ratio}")
+        if self.image_keypoints < 1:
+            raise SettingError(f"image_keypoints must be >= 1, got {self.image_keypoints}")
 
     def _resolve_robot_description(self) -> None:
         """Read ``robot_file`` into ``robot_description``, and make that description known by name."""
@@ -385,8 +450,9 @@ class KADPConfig(PreTrainedConfig):
         """Reject datasets / envs KADP cannot read, naming the key and the shape expected.
 
         KADP needs joint-space proprioception (``observation.state``: the arm's joints
-        plus the gripper opening), a point cloud (``observation.pointcloud``: (P, 3) in
-        the robot base frame) and joint-target actions (joints plus gripper command).
+        plus the gripper opening), joint-target actions (joints plus gripper command) and
+        what ``observation`` asks for: a point cloud (``observation.pointcloud``: (P, 3) in
+        the robot base frame) and / or RGB cameras (``observation.images.<name>``: (3, H, W)).
         """
         expected = self.num_joints + 1
         inputs = self.input_features or {}
@@ -401,20 +467,125 @@ class KADPConfig(PreTrainedConfig):
                 f"'{OBS_STATE}' must have shape ({expected},) ({self.num_joints} joints of {self.robot!r} "
                 f"+ gripper opening), got {state_shape}"
             )
-        if POINTCLOUD_KEY not in inputs:
-            raise ValueError(
-                f"KADP needs '{POINTCLOUD_KEY}' (a (num_points, 3) point cloud in the robot base frame) "
-                f"among the input features; got {sorted(inputs)}"
-            )
-        cloud_shape = tuple(inputs[POINTCLOUD_KEY].shape)
-        if len(cloud_shape) != 2 or cloud_shape[1] != 3:
-            raise ValueError(f"'{POINTCLOUD_KEY}' must have shape (num_points, 3), got {cloud_shape}")
+        uses_cloud, camera_keys = self._observation_sources(inputs)
+        if uses_cloud:
+            cloud_shape = tuple(inputs[POINTCLOUD_KEY].shape)
+            if len(cloud_shape) != 2 or cloud_shape[1] != 3:
+                raise ValueError(f"'{POINTCLOUD_KEY}' must have shape (num_points, 3), got {cloud_shape}")
+        if camera_keys:
+            self.camera_encoder_settings()  # the frame geometry fits the crop (ValueError names both)
         outputs = self.output_features or {}
         if ACTION in outputs and tuple(outputs[ACTION].shape) != (expected,):
             raise ValueError(
                 f"'{ACTION}' must have shape ({expected},) ({self.num_joints} joint targets + gripper "
                 f"command), got {tuple(outputs[ACTION].shape)}"
             )
+
+    # ------------------------------------------------------------------ observation
+    @staticmethod
+    def _rgb_cameras(inputs: dict[str, PolicyFeature]) -> dict[str, str]:
+        """{camera name: feature key} of the RGB image features (channels first, 3 channels), in feature order."""
+        return {
+            key[len(CAMERA_PREFIX):]: key for key, feature in inputs.items()
+            if key.startswith(CAMERA_PREFIX) and feature.type is FeatureType.VISUAL
+            and len(feature.shape) == 3 and feature.shape[0] == RGB_CHANNELS
+        }
+
+    def _observation_sources(self, inputs: dict[str, PolicyFeature]) -> tuple[bool, tuple[str, ...]]:
+        """(whether the point cloud is read, the camera keys read in token order) for these input features.
+
+        Raises:
+            ValueError: a named camera the features lack, or an ``observation`` they cannot
+                give; the message names what was asked for and what the features hold.
+        """
+        has_cloud = POINTCLOUD_KEY in inputs
+        available = self._rgb_cameras(inputs)
+        has_features = f"the dataset's input features are {sorted(inputs)}"
+        if self.cameras is not None:
+            unknown = [name for name in self.cameras if name not in available]
+            if unknown:
+                other_images = sorted(set(k for k in inputs if k.startswith(CAMERA_PREFIX)) - set(available.values()))
+                raise ValueError(
+                    f"cameras {unknown} are not RGB cameras of the dataset: expected "
+                    f"{[CAMERA_PREFIX + name for name in unknown]} with shape (3, H, W); its RGB cameras are "
+                    f"{list(available)}" + (f" (not RGB: {other_images})" if other_images else "")
+                )
+            camera_keys = tuple(available[name] for name in self.cameras)
+        else:
+            camera_keys = tuple(available.values())
+        choice = self.observation
+        if choice == "auto":
+            if not has_cloud and not camera_keys:
+                raise ValueError(
+                    f"KADP needs '{POINTCLOUD_KEY}' ((num_points, 3) in the robot base frame) or at least one RGB "
+                    f"camera '{CAMERA_PREFIX}<name>' ((3, H, W)) among the input features; {has_features}"
+                )
+            return has_cloud, camera_keys
+        if choice in ("pointcloud", "both") and not has_cloud:
+            raise ValueError(
+                f"observation={choice!r} needs '{POINTCLOUD_KEY}' ((num_points, 3) in the robot base frame) among the "
+                f"input features; {has_features}" + (" (pass --policy.observation=cameras)" if camera_keys else "")
+            )
+        if choice in ("cameras", "both") and not camera_keys:
+            raise ValueError(
+                f"observation={choice!r} needs at least one RGB camera '{CAMERA_PREFIX}<name>' ((3, H, W)) among "
+                f"the input features; {has_features}" + (" (pass --policy.observation=pointcloud)" if has_cloud else "")
+            )
+        return choice != "cameras", (() if choice == "pointcloud" else camera_keys)
+
+    @property
+    def uses_pointcloud(self) -> bool:
+        """Whether the policy reads the point cloud (True until input features are set)."""
+        if not self.input_features:
+            return True
+        return self._observation_sources(self.input_features)[0]
+
+    @property
+    def camera_keys(self) -> tuple[str, ...]:
+        """The camera features the policy reads, in token order (none until input features are set)."""
+        if not self.input_features:
+            return ()
+        return self._observation_sources(self.input_features)[1]
+
+    def crop_shape_for(self, resized: tuple[int, int]) -> tuple[int, int] | None:
+        """The crop (height, width) of a frame of ``resized`` size: ``image_crop_shape``, else
+        ``image_crop_ratio`` of it (None for a ratio of 1: no crop)."""
+        if self.image_crop_shape is not None:
+            return tuple(self.image_crop_shape)
+        if self.image_crop_ratio >= 1.0:
+            return None
+        return (max(int(resized[0] * self.image_crop_ratio), 1), max(int(resized[1] * self.image_crop_ratio), 1))
+
+    def camera_encoder_settings(self) -> tuple[ImageEncoderSettings, ...]:
+        """The encoder settings of each camera read, in :attr:`camera_keys` order.
+
+        Raises:
+            ValueError: a crop larger than a camera's (resized) frame, or a shared encoder
+                over cameras whose frames differ in size (naming the sizes).
+        """
+        inputs = self.input_features or {}
+        settings = []
+        for key in self.camera_keys:
+            shape = tuple(int(v) for v in inputs[key].shape)
+            resized = self.image_resize_shape or shape[1:]
+            crop = self.crop_shape_for(resized)
+            if crop is not None and (crop[0] > resized[0] or crop[1] > resized[1]):
+                raise ValueError(
+                    f"image_crop_shape {crop} must fit in the frames of '{key}' ((height, width) = {tuple(resized)}"
+                    f"{' after image_resize_shape' if self.image_resize_shape else ''})"
+                )
+            settings.append(ImageEncoderSettings(
+                image_shape=shape, resize_shape=self.image_resize_shape, crop_shape=crop,
+                random_crop=self.image_crop_is_random, group_norm=self.image_use_group_norm,
+                keypoints=self.image_keypoints,
+            ))
+        if self.image_shared_encoder and len({s.image_shape for s in settings}) > 1:
+            shapes = {key: s.image_shape for key, s in zip(self.camera_keys, settings)}
+            raise ValueError(
+                f"one image encoder shared by the cameras needs frames of one shape, got {shapes}; "
+                f"pass --policy.image_shared_encoder=false for one encoder per camera"
+            )
+        return tuple(settings)
 
     @property
     def observation_delta_indices(self) -> list[int]:

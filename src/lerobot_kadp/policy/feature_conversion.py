@@ -35,8 +35,9 @@ ACTION_FEATURES_KEY = "action_arm_features"
 class FeatureSettings:
     """What the conversion depends on: the one list of these fields.
 
-    Every field is the KADPConfig field of the same name (``redundant_joint`` is 1-based,
-    as there), and the preprocessor step saves exactly these in the checkpoint.
+    Every field is the KADPConfig field or property of the same name (``redundant_joint``
+    is 1-based, as there; ``uses_pointcloud`` says whether the cloud is read, False for a
+    camera policy), and the preprocessor step saves exactly these in the checkpoint.
     """
 
     robot: str = "panda"
@@ -48,6 +49,7 @@ class FeatureSettings:
     gripper_max_opening: float = 0.08
     encoder_points: int = 0
     ik_node_weights: tuple[float, ...] | None = None
+    uses_pointcloud: bool = True
 
     def __post_init__(self) -> None:
         # JSON and configs hand lists; the settings keep tuples, so equal settings compare equal.
@@ -127,16 +129,25 @@ class FeatureConverter:
 
     def observation_features(self, state: Tensor, cloud: Tensor) -> tuple[Tensor, Tensor]:
         """state (..., J + 1), cloud (..., P, 3) -> (arm features (..., D + 1), cloud features (..., K, 3))."""
+        return self.arm_features(state), self.cloud_features(cloud)
+
+    def arm_features(self, state: Tensor) -> Tensor:
+        """state (..., J + 1) joints (rad) + gripper opening (m) -> (..., D + 1): the arm in the action
+        space's features, then the opening scaled to [-1, 1]. ValueError for a wrong width or non-finite values."""
         state = self._checked_joints(state, "observation.state")
-        if cloud.shape[-1] != 3 or cloud.ndim < 2:
-            raise ValueError(f"'observation.pointcloud' must have shape (..., num_points, 3), got {tuple(cloud.shape)}")
         joints = state[..., : self.robot.num_joints]
         opening = state[..., self.robot.num_joints :] / self.settings.gripper_max_opening * 2.0 - 1.0
-        arm = torch.cat([self.action_space.encode(joints), opening], dim=-1)
+        return torch.cat([self.action_space.encode(joints), opening], dim=-1)
+
+    def cloud_features(self, cloud: Tensor) -> Tensor:
+        """cloud (..., P, 3) in the robot base frame (m) -> (..., K, 3): thinned to ``encoder_points`` by
+        farthest point sampling, in the workspace map shared with the nodes. ValueError for a wrong shape."""
+        if cloud.shape[-1] != 3 or cloud.ndim < 2:
+            raise ValueError(f"'observation.pointcloud' must have shape (..., num_points, 3), got {tuple(cloud.shape)}")
         cloud = cloud.float()
         if self.settings.encoder_points:
             cloud = farthest_point_subsample(cloud, self.settings.encoder_points)
-        return arm, self.workspace.normalize(cloud)
+        return self.workspace.normalize(cloud)
 
     def action_features(self, action: Tensor, origin: Mapping[str, Any] | None = None) -> Tensor:
         """action (..., J + 1) joint targets + gripper command -> (..., D + 1) targets.

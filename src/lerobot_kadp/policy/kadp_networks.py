@@ -2,9 +2,9 @@
 
 The LeRobot policy (:mod:`lerobot_kadp.policy.modeling_kadp`) handles LeRobot's API (batches,
 observation queues, safety, metrics); everything with weights lives here, as in LeRobot's
-own ``DiffusionModel``: the observation encoder (one point-cloud token and one state token
-per observation step), the conditional U-Net, their exponential moving averages and the
-IK-MLP of the constrained forward process. EMA, the optimizer's parameters and the traced
+own ``DiffusionModel``: the observation encoder (per observation step one state token, one
+point-cloud token when the cloud is read, one token per camera), the conditional U-Net,
+their exponential moving averages and the IK-MLP of the constrained forward process. EMA, the optimizer's parameters and the traced
 inference therefore all see one module, and the diffusion itself is the action space's
 (:mod:`lerobot_kadp.policy.action_spaces`).
 """
@@ -23,6 +23,7 @@ from lerobot_kadp.policy.action_spaces import ActionSpace, NodeSpace, SampledChu
 from lerobot_kadp.policy.ema import update_ema, window_decay
 from lerobot_kadp.kinematics import RobotKinematics
 from lerobot_kadp.kinematics.ik_mlp import IKMLP, train_ik_mlp
+from lerobot_kadp.policy.networks.image_encoder import CameraEncoders, ImageEncoderSettings
 from lerobot_kadp.policy.networks.point_encoder import PointCloudEncoder
 from lerobot_kadp.policy.traced_inference import TracedInference
 from lerobot_kadp.policy.networks.unet import CrossAttentionUNet1D
@@ -31,25 +32,61 @@ logger = logging.getLogger(__name__)
 
 
 class KADPObservationEncoder(nn.Module):
-    """Observation -> tokens (B, 2 * T_o, cond_dim): one point-cloud and one state token per step.
+    """Observation -> tokens (B, L * T_o, cond_dim), per step one token of each source.
 
+    The sources, in token order: the point cloud (when read), the arm state, then each
+    camera (``camera_keys``' order); L is their count (2 for a point-cloud policy).
     Cross-attention is order-blind, so each token slot gets a learned embedding that says
-    which step and which modality it is.
+    which step and which source it is.
+
+    Args:
+        state_dim: width of the arm features (the action space's plus the gripper opening).
+        n_obs_steps: observation steps T_o.
+        encoder_dims: the point encoder's per-point widths.
+        cond_dim: the token width.
+        pointcloud: whether the point cloud is read (its encoder exists only then).
+        camera_keys / camera_settings: the cameras read and their encoders' settings (none: no camera).
+        shared_image_encoder: one image encoder for every camera, else one each.
     """
 
-    def __init__(self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int) -> None:
+    def __init__(
+        self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int,
+        pointcloud: bool = True, camera_keys: tuple[str, ...] = (),
+        camera_settings: tuple[ImageEncoderSettings, ...] = (), shared_image_encoder: bool = True,
+    ) -> None:
         super().__init__()
-        self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim)
+        # Creation order is kept so that a point-cloud policy draws the same initial weights as before
+        # cameras existed: point encoder, state encoder, slot embedding, and only then the cameras.
+        self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim) if pointcloud else None
         self.state_encoder = nn.Sequential(
             nn.Linear(state_dim, cond_dim), nn.Mish(), nn.Linear(cond_dim, cond_dim), nn.LayerNorm(cond_dim)
         )
-        self.slot_embedding = nn.Parameter(torch.zeros(2 * n_obs_steps, cond_dim))
+        sources = int(pointcloud) + 1 + len(camera_keys)
+        self.slot_embedding = nn.Parameter(torch.zeros(sources * n_obs_steps, cond_dim))
         nn.init.normal_(self.slot_embedding, std=0.02)
+        self.camera_encoders = (
+            CameraEncoders(tuple(camera_keys), tuple(camera_settings), cond_dim, shared_image_encoder)
+            if camera_keys else None
+        )
 
-    def forward(self, clouds: Tensor, states: Tensor) -> Tensor:
-        """clouds (B, T_o, P, 3) normalised, states (B, T_o, state_dim) -> (B, 2 T_o, cond_dim)."""
-        tokens = torch.cat([self.point_encoder(clouds), self.state_encoder(states)], dim=1)
-        return tokens + self.slot_embedding
+    def forward(self, clouds: Tensor | None, states: Tensor, images: dict[str, Tensor] | None = None) -> Tensor:
+        """clouds (B, T_o, P, 3) normalised (None when no cloud is read), states (B, T_o, state_dim),
+        images {camera key: (B, T_o, 3, H, W)} (those read) -> (B, L T_o, cond_dim).
+
+        Raises:
+            ValueError: a source the encoder reads is missing (or one it does not read is given).
+        """
+        tokens = []
+        if self.point_encoder is not None:
+            if clouds is None:
+                raise ValueError("this policy reads the point cloud; got none")
+            tokens.append(self.point_encoder(clouds))
+        elif clouds is not None:
+            raise ValueError("this policy reads no point cloud; got one (pass None)")
+        tokens.append(self.state_encoder(states))
+        if self.camera_encoders is not None:
+            tokens.append(self.camera_encoders(images or {}))
+        return torch.cat(tokens, dim=1) + self.slot_embedding
 
 
 class KADPModel(nn.Module):
@@ -67,8 +104,12 @@ class KADPModel(nn.Module):
         self.config = config
         self.action_space = action_space
         self.robot = robot
+        camera_keys = config.camera_keys
         self.observation_encoder = KADPObservationEncoder(
-            state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim
+            state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim,
+            pointcloud=config.uses_pointcloud, camera_keys=camera_keys,
+            camera_settings=config.camera_encoder_settings() if camera_keys else (),
+            shared_image_encoder=config.image_shared_encoder,
         )
         self.unet = CrossAttentionUNet1D(
             action_space.dim + 1, config.encoder_out_dim, config.down_dims,
@@ -130,17 +171,20 @@ class KADPModel(nn.Module):
 
     # ------------------------------------------------------------------ training
     def compute_loss(
-        self, clouds: Tensor, states: Tensor, joints: Tensor, targets: Tensor, keep: Tensor | None = None
+        self, clouds: Tensor | None, states: Tensor, joints: Tensor, targets: Tensor, keep: Tensor | None = None,
+        images: dict[str, Tensor] | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Per-sample diffusion loss MSE(A_0, mu_theta(A_k, O, k)) (Eq. 8), and the figures to log.
 
         Args:
-            clouds, states: observation features (B, T_o, P, 3) and (B, T_o, S).
+            clouds, states: observation features (B, T_o, P, 3) (None for a policy without a
+                cloud) and (B, T_o, S).
             joints: the action chunk's joints in radians (B, H, J).
             targets: the action's features, arm then gripper channel (B, H, D + 1).
             keep: (B, H) bool, the steps that count (None: all).
+            images: the cameras' frames {key: (B, T_o, 3, H, W)}, for a policy that reads cameras.
         """
-        tokens = self.observation_encoder(clouds, states)
+        tokens = self.observation_encoder(clouds, states, images)
         timesteps = torch.randint(0, self.config.num_train_timesteps, (joints.shape[0],), device=joints.device)
         target, noisy = self.action_space.training_pair(targets, self._forward_map(targets, joints), timesteps)
         prediction = self.unet(noisy, timesteps, tokens)
@@ -193,8 +237,12 @@ class KADPModel(nn.Module):
 
     # ------------------------------------------------------------------ sampling
     @torch.no_grad()
-    def generate(self, clouds: Tensor, states: Tensor, noise: Tensor, current_joints: np.ndarray) -> SampledChunk:
+    def generate(
+        self, clouds: Tensor | None, states: Tensor, noise: Tensor, current_joints: np.ndarray,
+        images: dict[str, Tensor] | None = None,
+    ) -> SampledChunk:
         """A chunk of the whole horizon from ``noise`` (the action space's noise shape),
-        warm-started from ``current_joints`` (B, J), by the acting networks."""
+        warm-started from ``current_joints`` (B, J), by the acting networks; the observation
+        as :meth:`compute_loss` takes it."""
         encoder, unet = self.acting_networks()
-        return self.action_space.sample(unet, encoder(clouds, states), noise, current_joints)
+        return self.action_space.sample(unet, encoder(clouds, states, images), noise, current_joints)

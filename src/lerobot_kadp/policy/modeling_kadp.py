@@ -159,7 +159,8 @@ class KADPPolicy(PreTrainedPolicy):
     def reset(self) -> None:
         """Clear the observation history and the action queue; call on every env reset."""
         self._queues = {
-            key: deque(maxlen=self.config.n_obs_steps) for key in (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY)
+            key: deque(maxlen=self.config.n_obs_steps)
+            for key in (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY, *self.config.camera_keys)
         }
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
 
@@ -178,15 +179,17 @@ class KADPPolicy(PreTrainedPolicy):
         The queue holds exactly what :meth:`predict_action_chunk` returned, executed in order.
         """
         batch = {k: v for k, v in batch.items() if k != ACTION}
-        if ARM_FEATURES_KEY not in batch or CLOUD_FEATURES_KEY not in batch:
+        uses_cloud = self.config.uses_pointcloud
+        if ARM_FEATURES_KEY not in batch or (uses_cloud and CLOUD_FEATURES_KEY not in batch):
             # Called without the preprocessor: the features of this step, by the same code.
-            self._require(batch, (OBS_STATE, POINTCLOUD_KEY))
-            batch[ARM_FEATURES_KEY], batch[CLOUD_FEATURES_KEY] = self.features.observation_features(
-                batch[OBS_STATE], batch[POINTCLOUD_KEY]
-            )
+            self._require(batch, (OBS_STATE, *((POINTCLOUD_KEY,) if uses_cloud else ())))
+            batch[ARM_FEATURES_KEY] = self.features.arm_features(batch[OBS_STATE])
+            if uses_cloud:
+                batch[CLOUD_FEATURES_KEY] = self.features.cloud_features(batch[POINTCLOUD_KEY])
+        self._require(batch, self.config.camera_keys)
         self._queues = populate_queues(self._queues, batch)
         if len(self._queues[ACTION]) == 0:
-            keys = (OBS_STATE, ARM_FEATURES_KEY, CLOUD_FEATURES_KEY)
+            keys = (OBS_STATE, ARM_FEATURES_KEY, *((CLOUD_FEATURES_KEY,) if uses_cloud else ()), *self.config.camera_keys)
             stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in keys}
             chunk = self.predict_action_chunk(stacked, noise=noise)
             self._queues[ACTION].extend(chunk.transpose(0, 1))
@@ -237,7 +240,7 @@ class KADPPolicy(PreTrainedPolicy):
         """
         start_time = time.perf_counter()
         clouds, states, joints = self._observation_inputs(batch)
-        batch_size = clouds.shape[0]
+        batch_size = states.shape[0]
         if noise is None:
             noise = torch.randn(self.noise_shape(batch_size), generator=generator)
         noise = noise.detach().cpu().to(torch.float32)
@@ -251,7 +254,7 @@ class KADPPolicy(PreTrainedPolicy):
         current = joints[:, -1].detach().cpu().double().numpy()
         current = np.clip(current, self.robot.lower, self.robot.upper)
         with self.action_space.inpainting(prefix):
-            chunk = self.model.generate(clouds, states, noise, current)
+            chunk = self.model.generate(clouds, states, noise, current, images=self._image_inputs(batch))
         arm, gripper = chunk.joints, chunk.gripper
         command_error_m, prediction_error_m = chunk.command_ik_error, chunk.prediction_ik_error
         start = self.config.n_obs_steps - 1
@@ -292,7 +295,9 @@ class KADPPolicy(PreTrainedPolicy):
         if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
             keep = ~batch["action_is_pad"].bool()
         joints = actions[..., : self.robot.num_joints].float()
-        per_sample, report = self.model.compute_loss(clouds, states, joints, targets.float(), keep)
+        per_sample, report = self.model.compute_loss(
+            clouds, states, joints, targets.float(), keep, images=self._image_inputs(batch)
+        )
         if reduction == "none":
             return per_sample, report
         return per_sample.mean(), report
@@ -304,8 +309,9 @@ class KADPPolicy(PreTrainedPolicy):
             if key not in batch:
                 raise ValueError(f"KADPPolicy needs '{key}' in the batch; got keys {sorted(batch)}")
 
-    def _observation_inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
-        """(normalised clouds (B, T_o, P, 3), state features (B, T_o, S), joints (B, T_o, J)).
+    def _observation_inputs(self, batch: dict[str, Tensor]) -> tuple[Tensor | None, Tensor, Tensor]:
+        """(normalised clouds (B, T_o, P, 3), or None for a policy that reads no cloud; state
+        features (B, T_o, S); joints (B, T_o, J)).
 
         The features come from the preprocessor (``observation.arm_features``,
         ``observation.pointcloud_features``) or, for a raw batch, from the same encoder here.
@@ -314,22 +320,51 @@ class KADPPolicy(PreTrainedPolicy):
         steps = self.config.n_obs_steps
         state = _with_time_axis(batch[OBS_STATE], 1, steps).float()
         num_joints = self.robot.num_joints
-        if ARM_FEATURES_KEY in batch and CLOUD_FEATURES_KEY in batch:
+        uses_cloud = self.config.uses_pointcloud
+        clouds = None
+        if ARM_FEATURES_KEY in batch and (CLOUD_FEATURES_KEY in batch or not uses_cloud):
             states = _with_time_axis(batch[ARM_FEATURES_KEY], 1, steps).float()
-            clouds = _with_time_axis(batch[CLOUD_FEATURES_KEY], 2, steps).float()
+            if uses_cloud:
+                clouds = _with_time_axis(batch[CLOUD_FEATURES_KEY], 2, steps).float()
         else:
-            self._require(batch, (POINTCLOUD_KEY,))
-            clouds = _with_time_axis(batch[POINTCLOUD_KEY], 2, steps)
-            if state.shape[1] == steps and clouds.shape[1] == steps:
-                states, clouds = self.features.observation_features(state, clouds)
-            else:
-                states = None
+            if uses_cloud:
+                self._require(batch, (POINTCLOUD_KEY,))
+                clouds = _with_time_axis(batch[POINTCLOUD_KEY], 2, steps)
+            states = None
+            if state.shape[1] == steps and (clouds is None or clouds.shape[1] == steps):
+                states = self.features.arm_features(state)
+                if clouds is not None:
+                    clouds = self.features.cloud_features(clouds)
         if (
             states is None or state.shape[-1] != num_joints + 1 or state.shape[1] != steps
-            or clouds.shape[1] != steps or clouds.shape[-1] != 3 or states.shape[-1] != self.features.state_dim
+            or states.shape[-1] != self.features.state_dim
+            or (clouds is not None and (clouds.shape[1] != steps or clouds.shape[-1] != 3))
         ):
-            raise ValueError(
-                f"expected '{OBS_STATE}' (B, {steps}, {num_joints + 1}) and '{POINTCLOUD_KEY}' (B, {steps}, P, 3); "
-                f"got {tuple(state.shape)} and {tuple(clouds.shape)}"
-            )
+            expected = f"'{OBS_STATE}' (B, {steps}, {num_joints + 1})"
+            got = f"{tuple(state.shape)}"
+            if uses_cloud:
+                expected += f" and '{POINTCLOUD_KEY}' (B, {steps}, P, 3)"
+                got += f" and {tuple(clouds.shape)}"
+            raise ValueError(f"expected {expected}; got {got}")
         return clouds, states, state[..., :num_joints]
+
+    def _image_inputs(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The frames of the cameras the policy reads, {key: (B, T_o, 3, H, W) float} (empty for none).
+
+        Frames come as LeRobot's datasets and evaluation give them (float, channels first,
+        [0, 1], then normalised by the preprocessor); a single step (B, 3, H, W) is repeated.
+        """
+        self._require(batch, self.config.camera_keys)
+        steps = self.config.n_obs_steps
+        images = {}
+        for key in self.config.camera_keys:
+            expected = tuple(self.config.input_features[key].shape)
+            frames = batch[key]
+            if frames.ndim not in (4, 5) or tuple(frames.shape[-3:]) != expected:
+                raise ValueError(f"'{key}' must be (B, {steps}, *{expected}) or (B, *{expected}) camera frames, "
+                                 f"got {tuple(frames.shape)}")
+            frames = _with_time_axis(frames, 3, steps)
+            if frames.shape[1] != steps:
+                raise ValueError(f"'{key}' must hold {steps} observation steps, got {tuple(frames.shape)}")
+            images[key] = frames
+        return images

@@ -4,8 +4,10 @@ Input: LeRobot's default steps (rename, add batch dimension, move to device), a 
 that batches a lone (P, 3) point cloud, then :class:`KADPArmFeaturesProcessorStep`:
 joint-space state and action become the network's features by batched FK (nodes for
 KADP), the gripper a binary channel, and point cloud and nodes share ONE workspace map;
-LeRobot's normaliser stays identity, because per-feature dataset statistics would put
-the point cloud and the nodes in different frames.
+LeRobot's normaliser leaves them unchanged, because per-feature dataset statistics would
+put the point cloud and the nodes in different frames, and scales only camera frames
+(``observation.images.<name>``, float [0, 1] channels first, as LeRobot's datasets and
+evaluation give them) by the dataset's per-channel mean and std.
 
 Output: a safety step (:class:`KADPActionSafetyProcessorStep`) that every command
 crosses before it reaches a robot (finite, inside the limits, a chunk rate-limited along
@@ -92,10 +94,12 @@ class KADPArmFeaturesProcessorStep(ProcessorStep):
     """Joint-space batches -> the features KADP's networks read, by batched FK.
 
     Adds ``observation.arm_features`` (the arm in the action space's features, nodes =
-    FK(joints) for KADP, then the gripper opening scaled to [-1, 1]) and
-    ``observation.pointcloud_features`` (the cloud thinned to ``encoder_points`` and in the
-    ONE workspace map shared with the nodes); with an action chunk (training) it adds the
-    targets ``action_arm_features`` (the action's features, then the +-1 gripper channel).
+    FK(joints) for KADP, then the gripper opening scaled to [-1, 1]) and, for a policy that
+    reads the point cloud, ``observation.pointcloud_features`` (the cloud thinned to
+    ``encoder_points`` and in the ONE workspace map shared with the nodes). Camera frames
+    pass unchanged (LeRobot's normaliser, the pipeline's last step, scales them). With an
+    action chunk (training) it adds the targets ``action_arm_features`` (the action's
+    features, then the +-1 gripper channel).
     The raw joints stay: the IK warm start and the constrained forward process use them.
     Its settings are :class:`~lerobot_kadp.policy.feature_conversion.FeatureSettings`, saved with
     the checkpoint and rebuilt exactly; a checkpoint saved before a setting existed gets
@@ -119,11 +123,11 @@ class KADPArmFeaturesProcessorStep(ProcessorStep):
     def __call__(self, transition: EnvTransition) -> EnvTransition:
         transition = dict(transition)
         observation = transition.get(TransitionKey.OBSERVATION)
-        if isinstance(observation, dict) and OBS_STATE in observation and POINTCLOUD_KEY in observation:
+        if isinstance(observation, dict) and OBS_STATE in observation:
             observation = dict(observation)
-            observation[ARM_FEATURES_KEY], observation[CLOUD_FEATURES_KEY] = self._converter.observation_features(
-                observation[OBS_STATE], observation[POINTCLOUD_KEY]
-            )
+            observation[ARM_FEATURES_KEY] = self._converter.arm_features(observation[OBS_STATE])
+            if self.settings.uses_pointcloud and POINTCLOUD_KEY in observation:
+                observation[CLOUD_FEATURES_KEY] = self._converter.cloud_features(observation[POINTCLOUD_KEY])
             transition[TransitionKey.OBSERVATION] = observation
         action = transition.get(TransitionKey.ACTION)
         if isinstance(action, torch.Tensor) and action.ndim == 3:  # a training chunk (B, H, J + 1)
