@@ -35,8 +35,7 @@ from pathlib import Path
 
 from lerobot_kadp.data.safe_files import (
     PARTIAL_SUFFIX,
-    fsync_directory,
-    fsync_file,
+    fsync_path,
     write_text_atomically,
 )
 
@@ -181,7 +180,7 @@ class DurableDataset:
             self._write_sidecars(sidecars)
             _fsync_new_files(self.staging)
             os.replace(self.staging, self.root)  # onto nothing or an empty folder: atomic
-            fsync_directory(self.root.parent)
+            fsync_path(self.root.parent)
         except BaseException:
             shutil.rmtree(self.staging, ignore_errors=True)
             raise
@@ -231,7 +230,7 @@ class DurableDataset:
             os.rename(self.root, self.previous)  # not atomic: recover() puts it back after a kill here
             os.rename(self.staging, self.root)
             os.rename(self.previous, self.staging)
-        fsync_directory(self.root.parent)
+        fsync_path(self.root.parent)
 
 
 def _append_only(relative: Path) -> bool:
@@ -320,6 +319,6 @@ def _fsync_new_files(root: Path) -> None:
         for name in names:
             path = Path(folder) / name
             if os.stat(path).st_nlink == 1:
-                fsync_file(path)
+                fsync_path(path)
     for folder in reversed(folders):
-        fsync_directory(folder)
+        fsync_path(folder)

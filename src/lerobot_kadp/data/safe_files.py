@@ -26,17 +26,9 @@ LOCK_SUFFIX = ".lock"
 """Suffix of a folder's lock file, which lies beside the folder: ``<folder>.lock``."""
 
 
-def fsync_directory(path: Path) -> None:
-    """Flush ``path``'s (a directory's) entries to disk: renames and new names in it survive a power cut."""
-    descriptor = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
-
-
-def fsync_file(path: Path) -> None:
-    """Flush ``path``'s (a regular file's) content to disk."""
+def fsync_path(path: Path) -> None:
+    """Flush ``path`` to disk: a file's content, or a directory's entries (so that renames and
+    new names in it survive a power cut)."""
     descriptor = os.open(path, os.O_RDONLY)
     try:
         os.fsync(descriptor)
@@ -65,12 +57,12 @@ def replace_atomically(path: Path, write: Callable[[Path], object]) -> Path:
     temporary = partial_path(path)
     try:
         write(temporary)
-        fsync_file(temporary)
+        fsync_path(temporary)
         os.replace(temporary, path)
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
-    fsync_directory(path.parent)
+    fsync_path(path.parent)
     return path
 
 
