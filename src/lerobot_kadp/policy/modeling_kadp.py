@@ -19,8 +19,6 @@ Every ``predict_action_chunk`` records its inference time and IK error
 evaluation hands the policy back (lerobot-eval ends with ``policy.train(...)``).
 """
 
-from __future__ import annotations
-
 import logging
 import time
 from collections import deque
@@ -106,22 +104,15 @@ class KADPPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ LeRobot API
     @classmethod
-    def _load_as_safetensor(cls, model: KADPPolicy, model_file: str, map_location: str, strict: bool) -> KADPPolicy:
-        """LeRobot's weight loading, for this and earlier checkpoint layouts, with an error that
-        names the file and what is wrong with it.
+    def _load_as_safetensor(cls, model: "KADPPolicy", model_file: str, map_location: str, strict: bool) -> "KADPPolicy":
+        """LeRobot's weight loading, with an error that names the file and what is wrong with it.
 
-        Checkpoints saved before the networks moved into :class:`KADPModel` name their
-        weights without its ``model.`` prefix; they load unchanged, strictly too. safetensors reports a
-        truncated file as a bare ``invalid header length`` and a checkpoint of another
-        configuration as a list of tensor names; neither says which file, nor what to do.
+        safetensors reports a truncated file as a bare ``invalid header length`` and a
+        checkpoint of another configuration as a list of tensor names; neither says which
+        file, nor what to do.
         """
         try:
             state = load_file(model_file, device=resolve_safetensors_device(map_location))
-            prefix = "model."
-            if not any(key.startswith(prefix) for key in state):
-                # The earlier layout: networks at the top level, and the workspace map's two
-                # buffers, which the config rebuilds (they are no module's state any more).
-                state = {prefix + key: value for key, value in state.items() if not key.startswith("workspace.")}
             missing, unexpected = model.load_state_dict(state, strict=strict)
         except Exception as error:  # safetensors raises its own error type, torch a RuntimeError
             raise ValueError(
@@ -137,7 +128,7 @@ class KADPPolicy(PreTrainedPolicy):
         """KADP's card (robot, nodes, action space, dataset, the lerobot-eval command), not LeRobot's generic one."""
         return kadp_model_card(self.config, cfg, dataset_repo_id)
 
-    def train(self, mode: bool = True) -> KADPPolicy:
+    def train(self, mode: bool = True) -> "KADPPolicy":
         """Also the end of an evaluation: log and clear the chunk metrics gathered since the last one.
 
         Both lerobot-eval and lerobot-train's periodic evaluation hand the policy back
