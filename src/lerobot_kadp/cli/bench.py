@@ -120,6 +120,160 @@ def _checked_tasks(parser: argparse.ArgumentParser, tasks: list[str] | None) -> 
     return tasks
 
 
+def _run_kinematics(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench kinematics``: (figures, table); bad options end in ``parser.error`` before any work."""
+    if args.nodes not in known_node_sets(args.robot):
+        parser.error(f"unknown node set {args.nodes!r}; known: {known_node_sets(args.robot)}")
+    from lerobot_kadp.benchmarks.kinematics import format_kinematics_table, run_kinematics_benchmark
+
+    figures = run_kinematics_benchmark(
+        robot_name=args.robot,
+        nodes=args.nodes,
+        samples=args.samples,
+        chunks=args.chunks,
+        safety_targets=args.safety_targets,
+        fk_batch=args.fk_batch,
+        ik_mlp_path=args.ik_mlp,
+        ik_mlp_steps=args.ik_mlp_steps,
+    )
+    return figures, format_kinematics_table(figures)
+
+
+def _run_env(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench env``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.env import format_env_table, run_env_benchmark
+
+    tasks = _checked_tasks(parser, args.tasks)
+    env_kwargs: dict = {"num_points": args.num_points}
+    if args.cameras is not None:
+        env_kwargs["pointcloud_cameras"] = tuple(args.cameras)
+    if args.resolution is not None:
+        env_kwargs["pointcloud_resolution"] = tuple(args.resolution)
+    figures = run_env_benchmark(tasks, args.steps, env_kwargs)
+    return figures, format_env_table(figures)
+
+
+def _run_experts(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench experts``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.experts import format_expert_table, run_expert_benchmark
+
+    tasks = _checked_tasks(parser, args.tasks)
+    env_kwargs = {"pointcloud_resolution": tuple(args.resolution), "num_points": 256}
+    figures = run_expert_benchmark(tasks, range(args.seeds), env_kwargs, progress=not args.no_progress)
+    return figures, format_expert_table(figures)
+
+
+def _run_policy(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench policy``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.policy import format_policy_table, run_policy_benchmark
+    from lerobot_kadp.benchmarks.policy_variants import known_variants, missing_checkpoint_files
+
+    variants = args.variants or known_variants()
+    unknown = sorted(set(variants) - set(known_variants()))
+    if unknown:
+        parser.error(f"unknown variants {unknown}; known: {known_variants()}")
+    if args.dataset_repo_id is None:
+        _checked_tasks(parser, [args.task])
+    for name in ("batch_size", "steps", "chunks", "frames", "num_points", "env_state_points"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    missing = [] if args.kadp_checkpoint is None else missing_checkpoint_files(args.kadp_checkpoint)
+    if missing:
+        parser.error(f"--kadp-checkpoint {args.kadp_checkpoint} lacks {missing}; "
+                     "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+    figures = run_policy_benchmark(
+        variants,
+        batch_size=args.batch_size,
+        steps=args.steps,
+        chunks=args.chunks,
+        warmup=args.warmup,
+        frames=args.frames,
+        num_points=args.num_points,
+        env_state_points=args.env_state_points,
+        task=args.task,
+        dataset_repo_id=args.dataset_repo_id,
+        dataset_root=args.dataset_root,
+        seed=args.seed,
+        chunk_batch_sizes=tuple(args.chunk_batch_sizes),
+        kadp_checkpoint=args.kadp_checkpoint,
+    )
+    return figures, format_policy_table(figures)
+
+
+def _run_data_loading(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench data-loading``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.data_loading import format_data_loading_table, run_data_loading_benchmark
+
+    root = Path(args.dataset_root)
+    if not (root / "meta" / "info.json").is_file():
+        parser.error(f"--dataset-root {root} is not a LeRobot dataset: expected {root / 'meta' / 'info.json'}")
+    for name in ("samples", "batch_size", "steps"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    figures = run_data_loading_benchmark(
+        args.dataset_repo_id or f"local/{root.name}", str(root), samples=args.samples,
+        batch_size=args.batch_size, steps=args.steps, warmup=args.warmup, seed=args.seed, robot=args.robot,
+    )
+    return figures, format_data_loading_table(figures)
+
+
+def _run_rtc(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench rtc``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.policy_variants import missing_checkpoint_files
+    from lerobot_kadp.benchmarks.rtc import (
+        DEFAULT_DELAYS,
+        MODES,
+        delay_problem,
+        format_rtc_table,
+        run_rtc_benchmark,
+    )
+
+    _checked_tasks(parser, [args.task])
+    missing = missing_checkpoint_files(args.checkpoint)
+    if missing:
+        parser.error(f"--checkpoint {args.checkpoint} lacks {missing}; "
+                     "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+    if args.episodes < 1 or (args.episode_steps is not None and args.episode_steps < 1):
+        parser.error("--episodes and --episode-steps must be >= 1")
+    if args.execution_horizon is not None and args.execution_horizon < 1:
+        parser.error("--execution-horizon must be >= 1")
+    delays = tuple(args.delays or DEFAULT_DELAYS)
+    problem = delay_problem(args.checkpoint, delays)
+    if problem:
+        parser.error(problem)
+    figures = run_rtc_benchmark(
+        args.checkpoint, task=args.task, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
+        delays=delays, modes=tuple(args.modes or MODES), execution_horizon=args.execution_horizon,
+    )
+    return figures, format_rtc_table(figures)
+
+
+def _run_recording(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench recording``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.recording import format_recording_table, run_recording_benchmark
+
+    _checked_tasks(parser, [args.task])
+    if args.episodes < 1 or args.num_points < 1 or args.image_size < 1:
+        parser.error("--episodes, --num-points and --image-size must be >= 1")
+    figures = run_recording_benchmark(
+        args.task, episodes=args.episodes, num_points=args.num_points,
+        cameras=tuple(c for c in args.cameras.split(",") if c), image_size=args.image_size, seed=args.seed,
+    )
+    return figures, format_recording_table(figures)
+
+
+RUNNERS = {
+    "kinematics": _run_kinematics,
+    "env": _run_env,
+    "experts": _run_experts,
+    "policy": _run_policy,
+    "data-loading": _run_data_loading,
+    "rtc": _run_rtc,
+    "recording": _run_recording,
+}
+"""Benchmark name -> its runner."""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="kadp-bench", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
@@ -140,133 +294,11 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(max(1, args.threads))
 
-    if args.benchmark == "kinematics":
-        if args.nodes not in known_node_sets(args.robot):
-            parser.error(f"unknown node set {args.nodes!r}; known: {known_node_sets(args.robot)}")
-        from lerobot_kadp.benchmarks.kinematics import format_kinematics_table, run_kinematics_benchmark
-
-        figures = run_kinematics_benchmark(
-            robot_name=args.robot,
-            nodes=args.nodes,
-            samples=args.samples,
-            chunks=args.chunks,
-            safety_targets=args.safety_targets,
-            fk_batch=args.fk_batch,
-            ik_mlp_path=args.ik_mlp,
-            ik_mlp_steps=args.ik_mlp_steps,
-        )
-        text = format_kinematics_table(figures)
-    elif args.benchmark == "env":
-        from lerobot_kadp.benchmarks.env import format_env_table, run_env_benchmark
-
-        tasks = _checked_tasks(parser, args.tasks)
-        env_kwargs: dict = {"num_points": args.num_points}
-        if args.cameras is not None:
-            env_kwargs["pointcloud_cameras"] = tuple(args.cameras)
-        if args.resolution is not None:
-            env_kwargs["pointcloud_resolution"] = tuple(args.resolution)
-        figures = run_env_benchmark(tasks, args.steps, env_kwargs)
-        text = format_env_table(figures)
-    elif args.benchmark == "experts":
-        from lerobot_kadp.benchmarks.experts import format_expert_table, run_expert_benchmark
-
-        tasks = _checked_tasks(parser, args.tasks)
-        env_kwargs = {"pointcloud_resolution": tuple(args.resolution), "num_points": 256}
-        figures = run_expert_benchmark(tasks, range(args.seeds), env_kwargs, progress=not args.no_progress)
-        text = format_expert_table(figures)
-    elif args.benchmark == "policy":
-        from lerobot_kadp.benchmarks.policy import format_policy_table, run_policy_benchmark
-        from lerobot_kadp.benchmarks.policy_variants import known_variants, missing_checkpoint_files
-
-        variants = args.variants or known_variants()
-        unknown = sorted(set(variants) - set(known_variants()))
-        if unknown:
-            parser.error(f"unknown variants {unknown}; known: {known_variants()}")
-        if args.dataset_repo_id is None:
-            _checked_tasks(parser, [args.task])
-        for name in ("batch_size", "steps", "chunks", "frames", "num_points", "env_state_points"):
-            if getattr(args, name) < 1:
-                parser.error(f"--{name.replace('_', '-')} must be >= 1")
-        missing = [] if args.kadp_checkpoint is None else missing_checkpoint_files(args.kadp_checkpoint)
-        if missing:
-            parser.error(f"--kadp-checkpoint {args.kadp_checkpoint} lacks {missing}; "
-                         "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
-        figures = run_policy_benchmark(
-            variants,
-            batch_size=args.batch_size,
-            steps=args.steps,
-            chunks=args.chunks,
-            warmup=args.warmup,
-            frames=args.frames,
-            num_points=args.num_points,
-            env_state_points=args.env_state_points,
-            task=args.task,
-            dataset_repo_id=args.dataset_repo_id,
-            dataset_root=args.dataset_root,
-            seed=args.seed,
-            chunk_batch_sizes=tuple(args.chunk_batch_sizes),
-            kadp_checkpoint=args.kadp_checkpoint,
-        )
-        text = format_policy_table(figures)
-    elif args.benchmark == "data-loading":
-        from lerobot_kadp.benchmarks.data_loading import format_data_loading_table, run_data_loading_benchmark
-
-        root = Path(args.dataset_root)
-        if not (root / "meta" / "info.json").is_file():
-            parser.error(f"--dataset-root {root} is not a LeRobot dataset: expected {root / 'meta' / 'info.json'}")
-        for name in ("samples", "batch_size", "steps"):
-            if getattr(args, name) < 1:
-                parser.error(f"--{name.replace('_', '-')} must be >= 1")
-        figures = run_data_loading_benchmark(
-            args.dataset_repo_id or f"local/{root.name}", str(root), samples=args.samples,
-            batch_size=args.batch_size, steps=args.steps, warmup=args.warmup, seed=args.seed, robot=args.robot,
-        )
-        text = format_data_loading_table(figures)
-    elif args.benchmark == "rtc":
-        from lerobot_kadp.benchmarks.policy_variants import missing_checkpoint_files
-        from lerobot_kadp.benchmarks.rtc import (
-            DEFAULT_DELAYS,
-            MODES,
-            delay_problem,
-            format_rtc_table,
-            run_rtc_benchmark,
-        )
-
-        _checked_tasks(parser, [args.task])
-        missing = missing_checkpoint_files(args.checkpoint)
-        if missing:
-            parser.error(f"--checkpoint {args.checkpoint} lacks {missing}; "
-                         "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
-        if args.episodes < 1 or (args.episode_steps is not None and args.episode_steps < 1):
-            parser.error("--episodes and --episode-steps must be >= 1")
-        if args.execution_horizon is not None and args.execution_horizon < 1:
-            parser.error("--execution-horizon must be >= 1")
-        delays = tuple(args.delays or DEFAULT_DELAYS)
-        problem = delay_problem(args.checkpoint, delays)
-        if problem:
-            parser.error(problem)
-        figures = run_rtc_benchmark(
-            args.checkpoint, task=args.task, episodes=args.episodes, seed=args.seed, episode_steps=args.episode_steps,
-            delays=delays, modes=tuple(args.modes or MODES), execution_horizon=args.execution_horizon,
-        )
-        text = format_rtc_table(figures)
-    elif args.benchmark == "recording":
-        from lerobot_kadp.benchmarks.recording import format_recording_table, run_recording_benchmark
-
-        _checked_tasks(parser, [args.task])
-        if args.episodes < 1 or args.num_points < 1 or args.image_size < 1:
-            parser.error("--episodes, --num-points and --image-size must be >= 1")
-        figures = run_recording_benchmark(
-            args.task, episodes=args.episodes, num_points=args.num_points,
-            cameras=tuple(c for c in args.cameras.split(",") if c), image_size=args.image_size, seed=args.seed,
-        )
-        text = format_recording_table(figures)
-    else:  # pragma: no cover - argparse rejects unknown sub-commands
-        parser.error(f"unknown benchmark {args.benchmark}")
-
+    figures, text = RUNNERS[args.benchmark](parser, args)
     if args.output is not None:
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(json.dumps(figures, indent=2))
+        from lerobot_kadp.data.safe_files import write_text_atomically
+
+        write_text_atomically(args.output, json.dumps(figures, indent=2))
     print(json.dumps(figures) if args.json else text)
     return 0
 
