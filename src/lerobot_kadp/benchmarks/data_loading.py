@@ -111,6 +111,9 @@ def run_data_loading_benchmark(
     """Time the reader, its references, KADP's preprocessing and its update; return the figures.
 
     ``robot`` None: the arm the dataset names, as lerobot-train picks it.
+
+    One function on purpose: it is the measurement protocol, read top to bottom; the order of
+    the timed calls is part of what it measures.
     """
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 

@@ -178,7 +178,11 @@ def run_policy_benchmark(
     kadp_checkpoint: str | None = None,
     chunk_batch_sizes: tuple[int, ...] = (1, 4, 8),
 ) -> dict:
-    """Build the shared data and every requested variant, time them together, return the figures."""
+    """Build the shared data and every requested variant, time them together, return the figures.
+
+    One function on purpose: it is the measurement protocol, read top to bottom; the order of
+    the timed calls is part of what it measures.
+    """
     from lerobot_kadp.policy.configuration_kadp import KADPConfig
 
     unknown = sorted(set(variants) - set(known_variants()))

@@ -78,6 +78,9 @@ def run_recording_benchmark(
 
     Raises:
         RuntimeError: the expert kept fewer than ``episodes`` episodes in its attempts.
+
+    One function on purpose: it is the measurement protocol, read top to bottom; the order of
+    the timed calls is part of what it measures.
     """
     import gym_kadp  # noqa: F401  (registers the tasks)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

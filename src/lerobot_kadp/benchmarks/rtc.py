@@ -247,6 +247,9 @@ def run_rtc_benchmark(
     Raises:
         ValueError: an unknown mode, or a delay outside [0, the checkpoint's ``n_action_steps``]
             (:func:`delay_problem`; the policy refuses such a delay too).
+
+    One function on purpose: it is the measurement protocol, read top to bottom; the order of
+    the timed calls is part of what it measures.
     """
     import gym_kadp  # noqa: F401  (registers the tasks)
     from gym_kadp.arm_env import CONTROL_PERIOD

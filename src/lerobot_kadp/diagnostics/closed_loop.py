@@ -129,6 +129,11 @@ def cabinet_phase(task, success: bool, highest: float, deepest: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Run the probe on ``argv``'s checkpoint and seeds, printing one JSON line per episode and a summary.
+
+    One function on purpose: the per-step bookkeeping of the three task families sits side by
+    side so that a row's fields can be traced to the step that set them.
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", help="a pretrained_model folder")
     parser.add_argument("--task", choices=["PutCubeInCabinet-v0", "OpenDoor-v0", *KITCHEN_TASKS], required=True)

@@ -133,6 +133,9 @@ def description_from_dict(data: dict[str, Any]) -> RobotDescription:
     """A description from :func:`description_to_dict`'s data (a checkpoint's, or a file's after reading).
 
     Raises DescriptionError naming the field that is missing or malformed.
+
+    One function on purpose: it reads the JSON format field by field, in the order
+    docs/kinematics.md lists the fields, each with its own error.
     """
     if not isinstance(data, dict):
         raise DescriptionError(f"a robot description is a JSON object, got {type(data).__name__}")
