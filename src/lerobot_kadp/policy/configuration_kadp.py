@@ -73,6 +73,27 @@ def _default_normalization() -> dict[str, NormalizationMode]:
     }
 
 
+MAX_RECORDED_TASKS = 64
+"""Most task descriptions a checkpoint records (see :meth:`KADPConfig.remember_training_data`)."""
+
+
+def _task_descriptions(tasks: Any) -> tuple[str, ...] | None:
+    """The task descriptions of a dataset's ``tasks`` (LeRobot's table indexed by them, a dict
+    of index -> description, or a list), sorted; None when unknown or too many."""
+    if tasks is None:
+        return None
+    if hasattr(tasks, "index") and not isinstance(tasks, (list, tuple)):  # LeRobot 0.6: a DataFrame
+        names = list(tasks.index)
+    elif isinstance(tasks, dict):
+        names = list(tasks.values())
+    else:
+        names = list(tasks)
+    names = sorted({str(name) for name in names if name is not None and str(name)})
+    if not names or len(names) > MAX_RECORDED_TASKS:
+        return None
+    return tuple(names)
+
+
 @PreTrainedConfig.register_subclass(POLICY_TYPE)
 @dataclass
 class KADPConfig(PreTrainedConfig):
@@ -170,6 +191,15 @@ class KADPConfig(PreTrainedConfig):
         image_shared_encoder: one encoder reads every camera (True) or each camera has its
             own (False); cameras of different frame sizes need their own.
         image_keypoints: spatial-softmax keypoints per camera before the token projection.
+
+    What it was trained on (written at training time from the dataset; checked when the policy
+    is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
+
+        trained_tasks: the training dataset's task descriptions (``Pick up the red cube and
+            lift it.``); an env or robot asking for another task gets a warning, once. None
+            (a checkpoint saved before the field existed, or made without a dataset): unknown,
+            not checked.
+        trained_robot_type: the training dataset's ``robot_type``, named in the arm mismatch error.
     """
 
     robot: str | None = None
@@ -215,6 +245,10 @@ class KADPConfig(PreTrainedConfig):
     image_use_group_norm: bool = True
     image_shared_encoder: bool = True
     image_keypoints: int = 32
+
+    # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
+    trained_tasks: tuple[str, ...] | None = None
+    trained_robot_type: str | None = None
 
     num_train_timesteps: int = 100
     num_inference_steps: int = 10
@@ -331,6 +365,8 @@ class KADPConfig(PreTrainedConfig):
                 f"got {self.num_inference_steps}"
             )
         self._check_image_settings()
+        if self.trained_tasks is not None:
+            self.trained_tasks = tuple(str(task) for task in self.trained_tasks)
 
     def _check_image_settings(self) -> None:
         """The observation choice and the image options, on their own (the dataset is checked later)."""
@@ -403,6 +439,18 @@ class KADPConfig(PreTrainedConfig):
             setattr(self, name, None)
         self.__post_init__()
         return target
+
+    def remember_training_data(self, dataset_meta: Any) -> None:
+        """Record the training dataset's task descriptions and robot type (saved in config.json).
+
+        ``dataset_meta`` is LeRobot's ``LeRobotDatasetMetadata`` (``tasks``: a table indexed by
+        the task descriptions; ``robot_type``). A dataset of more than
+        :data:`MAX_RECORDED_TASKS` tasks is a language-conditioned one, whose tasks no
+        deployment check could judge: they are left unrecorded (None, not checked).
+        """
+        self.trained_tasks = _task_descriptions(getattr(dataset_meta, "tasks", None))
+        robot_type = getattr(dataset_meta, "robot_type", None)
+        self.trained_robot_type = str(robot_type) if robot_type else None
 
     def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
         """Check a dataset's feature names against the arm's convention (LeRobot calls this in training).

@@ -14,6 +14,9 @@ the LeRobot wrapper around three parts, one job each:
 
 What stays here is LeRobot's API: batch checks, the observation and action queues, the
 executable slice of a chunk, the output safety, the model card and the checkpoint loading.
+Before it acts on an observation, the policy checks that the env or robot gives what it was
+trained on (:mod:`lerobot_kadp.policy.deployment_checks`: the point count, the cameras, the
+arm, the cloud itself; the task only warns).
 Every ``predict_action_chunk`` records its inference time and IK error
 (:class:`~lerobot_kadp.policy.chunk_metrics.ChunkMetrics`); the summary is logged when an
 evaluation hands the policy back (lerobot-eval ends with ``policy.train(...)``).
@@ -22,6 +25,7 @@ evaluation hands the policy back (lerobot-eval ends with ``policy.train(...)``).
 import logging
 import time
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -39,6 +43,7 @@ from lerobot.utils.device_utils import resolve_safetensors_device
 from lerobot_kadp.policy import processor_kadp  # noqa: F401
 from lerobot_kadp.policy.action_spaces import DiffusionSettings
 from lerobot_kadp.policy.chunk_metrics import ChunkMetrics
+from lerobot_kadp.policy.deployment_checks import DeploymentCheck
 from lerobot_kadp.kinematics.command_limits import safe_joint_chunk
 from lerobot_kadp.policy.configuration_kadp import POINTCLOUD_KEY, KADPConfig
 from lerobot_kadp.policy.feature_conversion import (
@@ -77,9 +82,12 @@ class KADPPolicy(PreTrainedPolicy):
 
     def __init__(self, config: KADPConfig, **kwargs) -> None:
         """``kwargs`` come from LeRobot's factory. ``dataset_meta`` names the arm the data was
-        recorded on (adopted when the config names none); ``dataset_stats`` are unused: KADP
-        normalises by the workspace box and the joint limits, never by statistics."""
+        recorded on (adopted when the config names none) and the tasks, which the config
+        records for the deployment checks; ``dataset_stats`` are unused: KADP normalises by
+        the workspace box and the joint limits, never by statistics."""
         dataset_meta = kwargs.get("dataset_meta")
+        if dataset_meta is not None:
+            config.remember_training_data(dataset_meta)
         adopted = config.adopt_dataset_robot(getattr(dataset_meta, "robot_type", None))
         if adopted is not None:
             logger.info("KADP: robot %r, the arm the dataset was recorded on", adopted)
@@ -100,6 +108,8 @@ class KADPPolicy(PreTrainedPolicy):
         self._lower = torch.as_tensor(self.robot.lower, dtype=torch.float32)
         self._upper = torch.as_tensor(self.robot.upper, dtype=torch.float32)
         self._queues: dict[str, deque] = {}
+        # What the checkpoint was trained on, checked against what it is asked to act on.
+        self.deployment_check = DeploymentCheck.from_config(config)
         self.reset()
 
     # ------------------------------------------------------------------ LeRobot API
@@ -111,6 +121,8 @@ class KADPPolicy(PreTrainedPolicy):
         checkpoint of another configuration as a list of tensor names; neither says which
         file, nor what to do.
         """
+        if model.deployment_check.checkpoint is None:  # lerobot's CLIs set pretrained_path, from_pretrained does not
+            model.deployment_check.checkpoint = str(Path(model_file).parent)
         try:
             state = load_file(model_file, device=resolve_safetensors_device(map_location))
             missing, unexpected = model.load_state_dict(state, strict=strict)
@@ -168,8 +180,11 @@ class KADPPolicy(PreTrainedPolicy):
         """One action (B, 8) for the current step, from a queue refilled every ``n_action_steps``.
 
         The queue holds exactly what :meth:`predict_action_chunk` returned, executed in order.
+        An observation unlike the trained ones is refused first (see
+        :mod:`~lerobot_kadp.policy.deployment_checks`).
         """
         batch = {k: v for k, v in batch.items() if k != ACTION}
+        self.deployment_check(batch)
         uses_cloud = self.config.uses_pointcloud
         if ARM_FEATURES_KEY not in batch or (uses_cloud and CLOUD_FEATURES_KEY not in batch):
             # Called without the preprocessor: the features of this step, by the same code.
@@ -225,10 +240,14 @@ class KADPPolicy(PreTrainedPolicy):
         meanwhile. With the defaults (0, None) the chunk is exactly the one without RTC.
 
         Raises:
+            DeploymentMismatchError: (a ``ValueError``) an observation unlike the trained ones:
+                another point count, arm or camera set, or depth images without the cloud
+                (:mod:`~lerobot_kadp.policy.deployment_checks`; another task only warns).
             ValueError: a batch, ``noise``, ``inference_delay`` (outside ``[0, n_action_steps]``)
                 or ``prev_chunk_left_over`` of the wrong shape, naming the one expected.
             TypeError: an ``inference_delay`` that is no integer, a leftover that is no tensor.
         """
+        self.deployment_check(batch)
         start_time = time.perf_counter()
         clouds, states, joints = self._observation_inputs(batch)
         batch_size = states.shape[0]
