@@ -271,7 +271,20 @@ class KADPConfig(PreTrainedConfig):
     scheduler_warmup_steps: int = 500
 
     def __post_init__(self) -> None:
+        """Fill what the arm and the preset decide, then refuse any bad value (``SettingError``
+        naming the field and what it accepts) before anything is built."""
         super().__post_init__()
+        self._settle_robot()
+        self._check_diffusion_settings()
+        self._settle_networks()
+        self._check_inference_and_training_settings()
+        self._check_image_settings()
+        if self.trained_tasks is not None:
+            self.trained_tasks = tuple(str(task) for task in self.trained_tasks)
+
+    def _settle_robot(self) -> None:
+        """The arm (a registered name, a JSON file or an embedded description) and what it decides
+        when left unset: nodes, gripper opening, workspace box."""
         # Remembered (not saved) so that adopt_dataset_robot can redo what the arm decides.
         self._robot_left_unset = self.robot is None and not self.robot_file and not self.robot_description
         self._robot_settings_left_unset = tuple(name for name in ROBOT_SETTINGS if getattr(self, name) is None)
@@ -297,6 +310,9 @@ class KADPConfig(PreTrainedConfig):
                 f"Unknown node set {self.nodes!r} for robot {self.robot!r}; "
                 f"known node sets: {known_node_sets(self.robot)}"
             )
+
+    def _check_diffusion_settings(self) -> None:
+        """Horizons, action space, redundant joint, kinematic constraints, forward map, prediction."""
         if self.n_obs_steps < 1:
             raise SettingError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
         if self.horizon < self.n_obs_steps:
@@ -329,6 +345,9 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"forward_map must be one of {FORWARD_MAPS}, got {self.forward_map!r}")
         if self.prediction_type != "sample":
             raise SettingError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
+
+    def _settle_networks(self) -> None:
+        """The preset's widths where unset, then the U-Net's fit to the horizon and the workspace box."""
         if self.preset not in PRESETS:
             raise SettingError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         encoder_dims, encoder_out_dim, down_dims, encoder_points = PRESETS[self.preset]
@@ -349,6 +368,9 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(
                 f"workspace_low/high need 3 values each with low < high, got {self.workspace_low}, {self.workspace_high}"
             )
+
+    def _check_inference_and_training_settings(self) -> None:
+        """IK caps, weight average, command rate and DDIM steps."""
         if self.intermediate_ik_iterations < 0:
             raise SettingError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
         if self.ema_update_every < 1:
@@ -364,9 +386,6 @@ class KADPConfig(PreTrainedConfig):
                 f"num_inference_steps must be in [1, num_train_timesteps={self.num_train_timesteps}], "
                 f"got {self.num_inference_steps}"
             )
-        self._check_image_settings()
-        if self.trained_tasks is not None:
-            self.trained_tasks = tuple(str(task) for task in self.trained_tasks)
 
     def _check_image_settings(self) -> None:
         """The observation choice and the image options, on their own (the dataset is checked later)."""
