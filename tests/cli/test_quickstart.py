@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from helpers.cli import run, script
 
 
+@pytest.mark.e2e
 def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     out = tmp_path / "qs"
     done = run(
@@ -43,16 +46,21 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     saved = json.loads((baseline / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
     assert saved["action_space"] == "joint" and saved["optimizer_lr"] == 5e-4
     assert not (baseline / "data").exists()
-    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
-    assert bad.returncode == 2 and "--policy.NAME=VALUE" in bad.stderr
-    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--policy.optimizer_lr=1")
-    assert bad.returncode == 2 and "--lr" in bad.stderr
-    assert not (tmp_path / "bad").exists()
-
     again = run(script("kadp-quickstart"), "--output", str(out), "--steps", "2")
     assert again.returncode == 2 and "--overwrite-training" in again.stderr
 
 
+def test_quickstart_refuses_bad_flags_before_any_work(tmp_path):
+    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
+    assert bad.returncode == 2 and "--policy.NAME=VALUE" in bad.stderr
+    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--policy.optimizer_lr=1")
+    assert bad.returncode == 2 and "--lr" in bad.stderr
+    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--task", "NoSuchTask-v0")
+    assert bad.returncode == 2 and "unknown task 'NoSuchTask-v0'" in bad.stderr
+    assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.e2e
 def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     """kadp-experiment: one cell of the 5-demo protocol through the real CLIs, its result, the report, a skip."""
     out = tmp_path / "grid"
