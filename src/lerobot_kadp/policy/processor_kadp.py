@@ -28,7 +28,6 @@ from typing import Any
 
 import torch
 
-from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.lerobot_types import PolicyAction
 from lerobot.processor import (
     ObservationProcessorStep,
@@ -56,6 +55,7 @@ from lerobot_kadp.policy.joint_convention_processor import (
     KADPJointConventionProcessorStep,
 )
 from lerobot_kadp.kinematics import load_robot
+from lerobot_kadp.policy.feature_preserving_step import FeaturePreservingStep
 
 SAFETY_STEP_NAME = "kadp_action_safety_processor"
 ARM_FEATURES_STEP_NAME = "kadp_arm_features_processor"
@@ -64,7 +64,7 @@ POINTCLOUD_BATCH_STEP_NAME = "kadp_pointcloud_batch_processor"
 
 @ProcessorStepRegistry.register(POINTCLOUD_BATCH_STEP_NAME)
 @dataclass
-class PointCloudBatchProcessorStep(ObservationProcessorStep):
+class PointCloudBatchProcessorStep(FeaturePreservingStep, ObservationProcessorStep):
     """Give a single (P, 3) point cloud a batch axis, (1, P, 3).
 
     LeRobot's batch step knows states (1-D) and images (3-D) but not point clouds; a
@@ -83,14 +83,9 @@ class PointCloudBatchProcessorStep(ObservationProcessorStep):
     def get_config(self) -> dict[str, Any]:
         return {"key": self.key}
 
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
 
 @ProcessorStepRegistry.register(ARM_FEATURES_STEP_NAME)
-class KADPArmFeaturesProcessorStep(ProcessorStep):
+class KADPArmFeaturesProcessorStep(FeaturePreservingStep, ProcessorStep):
     """Joint-space batches -> the features KADP's networks read, by batched FK.
 
     Adds ``observation.arm_features`` (the arm in the action space's features, nodes =
@@ -139,15 +134,10 @@ class KADPArmFeaturesProcessorStep(ProcessorStep):
     def get_config(self) -> dict[str, Any]:
         return self.settings.as_json()
 
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
-
 
 @ProcessorStepRegistry.register(SAFETY_STEP_NAME)
 @dataclass
-class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
+class KADPActionSafetyProcessorStep(FeaturePreservingStep, PolicyActionProcessorStep):
     """Make every action safe to send: finite, inside joint limits, rate-limited, binary gripper.
 
     It applies :func:`~lerobot_kadp.kinematics.command_limits.safe_joint_chunk` and
@@ -209,11 +199,6 @@ class KADPActionSafetyProcessorStep(PolicyActionProcessorStep):
             "max_step": list(self.max_step),
             "gripper_threshold": self.gripper_threshold,
         }
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        return features
 
 
 def make_safety_step(config: KADPConfig) -> KADPActionSafetyProcessorStep:
