@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gym_kadp.experts.base import GRIPPER_CLOSE_COMMAND, GRIPPER_OPEN_COMMAND, ScriptedExpert, Segment
+from gym_kadp.experts.base import ScriptedExpert
+from gym_kadp.experts.pick_and_lift import PickAndLiftTiming, pick_and_lift
 from gym_kadp.experts.planner import ArmPlanner
 from gym_kadp.tasks.so101_pick_cube import CUBE_HALF_SIZE
 
@@ -27,6 +28,7 @@ cube across it."""
 PREGRASP_HEIGHT = 0.065
 LIFT_TO = 0.075
 CLOSING_DIRECTION = np.array([1.0, 0.0, 0.0])
+TIMING = PickAndLiftTiming(approach_seconds=1.0, descent_seconds=1.0, settle_steps=2, close_steps=8, lift_seconds=1.2)
 
 
 def down_rotation(closing: np.ndarray) -> np.ndarray:
@@ -46,21 +48,11 @@ class SO101PickCubeExpert(ScriptedExpert):
         self._actions = task.convention_action(self._actions[:, :-1], self._actions[:, -1])
 
     def plan(self, env) -> tuple[np.ndarray, np.ndarray]:
-        planner, plan = self.planner, Segment()
         cube = env.cube_position
         closing = CLOSING_DIRECTION
-        rotation = down_rotation(closing)
         offset = PAD_FROM_SITE[0] * closing + np.array([0.0, 0.0, PAD_FROM_SITE[2]])
         pad = cube - (CUBE_HALF_SIZE + PAD_HALF_THICKNESS + GAP) * closing
         grasp = np.array([pad[0], pad[1], CUBE_HALF_SIZE + 0.002]) - offset
-        home = env.joint_positions
         above = np.array([grasp[0], grasp[1], PREGRASP_HEIGHT])
-        q_above = planner.solve_pose(above, rotation, home, posture=home)
-        q = plan.add(planner.joint_move(home, q_above, minimum_seconds=1.0), GRIPPER_OPEN_COMMAND)
-        q = plan.add(planner.linear_move(q, grasp, rotation, seconds=1.0, posture=q_above), GRIPPER_OPEN_COMMAND)
-        q = plan.hold(q, 2, GRIPPER_OPEN_COMMAND)
-        q = plan.hold(q, 8, GRIPPER_CLOSE_COMMAND)
         lift = np.array([grasp[0], grasp[1], LIFT_TO])
-        q = plan.add(planner.linear_move(q, lift, rotation, seconds=1.2, posture=q_above), GRIPPER_CLOSE_COMMAND)
-        plan.hold(q, 5, GRIPPER_CLOSE_COMMAND)
-        return plan.arrays()
+        return pick_and_lift(self.planner, env.joint_positions, above, grasp, lift, down_rotation(closing), TIMING)
