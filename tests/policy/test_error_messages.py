@@ -57,3 +57,25 @@ def test_a_nan_state_names_its_sample(converter):
     state[1, 0, 6] = float("inf")
     with pytest.raises(ValueError, match=r"'observation.state' contains NaN or inf at batch sample 1, step 0 of 2, joint 7"):
         converter.observation_features(state, torch.zeros(3, 2, 16, 3))
+
+
+def test_the_training_preprocessor_names_the_episode_of_a_nan_action():
+    """What lerobot-train runs on a dataset batch: the preprocessor, which carries the batch's
+    episode_index and index to the conversion."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_kadp.feature_keys import POINTCLOUD_KEY
+    from lerobot_kadp.policy.processor_kadp import make_kadp_pre_post_processors
+
+    config = KADPConfig(device="cpu", input_features={
+        "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
+        POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (16, 3))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (8,))})
+    preprocessor, _ = make_kadp_pre_post_processors(config)
+    state = torch.tensor([0.0, -0.78, 0.0, -2.36, 0.0, 1.57, 0.78, 0.04]).expand(4, 2, 8).clone()
+    batch = {"observation.state": state, POINTCLOUD_KEY: torch.rand(4, 2, 16, 3),
+             "action": state[:, :1].expand(4, 8, 8).clone(), "action_is_pad": torch.zeros(4, 8, dtype=torch.bool),
+             "episode_index": torch.tensor([3, 3, 5, 5]), "index": torch.tensor([30, 31, 50, 51])}
+    batch["action"][2, 4, 3] = float("nan")
+    with pytest.raises(ValueError, match=r"at batch sample 2 \(episode 5, dataset index 50\), step 4 of 8, joint 4"):
+        preprocessor(batch)

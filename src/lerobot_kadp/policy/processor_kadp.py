@@ -127,7 +127,8 @@ class KADPArmFeaturesProcessorStep(FeaturePreservingStep, ProcessorStep):
         action = transition.get(TransitionKey.ACTION)
         if isinstance(action, torch.Tensor) and action.ndim == 3:  # a training chunk (B, H, J + 1)
             complementary = dict(transition.get(TransitionKey.COMPLEMENTARY_DATA) or {})
-            complementary[ACTION_FEATURES_KEY] = self._converter.action_features(action)
+            # The batch's episode_index and index name the episode and frame of a bad action.
+            complementary[ACTION_FEATURES_KEY] = self._converter.action_features(action, complementary)
             transition[TransitionKey.COMPLEMENTARY_DATA] = complementary
         return transition
 
