@@ -1,4 +1,4 @@
-"""Record the pinned checkpoints and their chunks that ``tests/test_pinned_behaviour.py`` checks.
+"""Record the pinned checkpoints and their chunks that ``tests/policy/test_pinned_behaviour.py`` checks.
 
 Run once with the code whose behaviour is to be kept (``python tests/pinned/make_reference.py``):
 for every action space it trains a tiny policy a few steps, folds the weights into the EMA

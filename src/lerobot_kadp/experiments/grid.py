@@ -346,7 +346,7 @@ def write_report(output: Path) -> Path:
                  f"as in the paper's figure; crosses: demonstrated positions)\n\n![{task}]({heatmap.name})\n")
     strips = sorted((output / "strips").glob("*.png"))
     if strips:
-        text += "\nOne successful and one failed evaluation episode per run (`examples/video_strips.py`):\n\n"
+        text += "\nOne successful and one failed evaluation episode per run (`kadp-experiment publish`):\n\n"
         text += "".join(f"- [{strip.stem}](strips/{strip.name})\n" for strip in strips)
     return write_text_atomically(output / "results.md", text)
 

@@ -6,7 +6,7 @@ frames of each side by side, success on top, so a results page can show what a v
 The strip is saved slim (frames at most :data:`STRIP_FRAME_WIDTH` pixels wide, a palette of
 :data:`STRIP_COLOURS` colours): a results page shows dozens of them.
 
-    python examples/video_strips.py outputs/experiment/PushButtonElbow-v0/<run> strip.png
+    kadp-experiment publish --output outputs/experiment   # makes one per finished run
 """
 
 from __future__ import annotations
