@@ -15,6 +15,7 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.processor import PolicyProcessorPipeline
 
+import lerobot_policy_kadp  # noqa: F401  (registers kadp_sim, whose task lookup names --robot.task, as the CLIs do)
 from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 from lerobot_kadp.policy.configuration_kadp import KADPConfig
 from lerobot_kadp.policy.deployment_checks import DeploymentCheck, DeploymentMismatchError

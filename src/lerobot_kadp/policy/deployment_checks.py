@@ -25,7 +25,7 @@ shapes is built per call, nothing else); the task per call is a set lookup.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,23 +67,21 @@ def _is_depth_image(key: str, shape: tuple[int, ...] | None) -> bool:
     return 1 in (shape[-1], shape[-3])
 
 
+SIMULATED_TASK_LOOKUPS: list[Callable[[Sequence[str]], list[str]]] = []
+"""Functions from task descriptions to the simulated robot tasks that have them, registered by
+the robot types that simulate tasks (``kadp_sim`` registers one when it is imported), so that a
+missing-depth-step message can name ``--robot.task``; the policy itself imports no simulator."""
+
+
 def _scene_tasks_for(descriptions: Sequence[str]) -> list[str]:
-    """The kadp_sim tasks (gym_kadp ids) whose description is one of ``descriptions``; [] if unknown."""
-    try:
-        from importlib import import_module
-
-        from gym_kadp import TASKS
-
-        from lerobot_kadp.robots.kadp_sim.config_kadp_sim import scene_tasks
-
-        found = []
-        for task in scene_tasks():
-            module_name, class_name = TASKS[task][0].split(":")
-            if getattr(getattr(import_module(module_name), class_name), "task_description", None) in descriptions:
-                found.append(task)
-        return found
-    except Exception:  # noqa: BLE001 - only a hint inside an error message
-        return []
+    """The simulated tasks whose description is one of ``descriptions``; [] if unknown."""
+    found: list[str] = []
+    for lookup in SIMULATED_TASK_LOOKUPS:
+        try:
+            found += [task for task in lookup(descriptions) if task not in found]
+        except Exception:  # noqa: BLE001 - only a hint inside an error message
+            continue
+    return found
 
 
 @dataclass

@@ -26,6 +26,7 @@ import math
 import os
 import signal
 import threading
+from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,7 @@ from lerobot.utils.constants import OBS_IMAGES
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_kadp.kinematics.command_limits import GRIPPER_CLOSE_THRESHOLD
+from lerobot_kadp.policy.deployment_checks import SIMULATED_TASK_LOOKUPS
 from lerobot_kadp.robots.kadp_sim.connected import CONNECTED
 from lerobot_kadp.robots.kadp_sim.config_kadp_sim import (
     GRIPPER_ACTION_KEY,
@@ -45,6 +47,7 @@ from lerobot_kadp.robots.kadp_sim.config_kadp_sim import (
     KADPSimCameraConfig,
     KADPSimRobotConfig,
     camera_keys,
+    scene_tasks,
 )
 
 if TYPE_CHECKING:
@@ -410,3 +413,20 @@ def add_sim_depth_step(
         checkpoint, output, sim_depth_cameras(config), config.max_range if max_depth is None else max_depth,
         crop_low, crop_high, overwrite,
     )
+
+
+def tasks_described_as(descriptions: Sequence[str]) -> list[str]:
+    """The kadp_sim tasks (gym_kadp ids) whose ``task_description`` is one of ``descriptions``."""
+    from importlib import import_module
+
+    from gym_kadp import TASKS
+
+    found = []
+    for task in scene_tasks():
+        module_name, class_name = TASKS[task][0].split(":")
+        if getattr(getattr(import_module(module_name), class_name), "task_description", None) in descriptions:
+            found.append(task)
+    return found
+
+
+SIMULATED_TASK_LOOKUPS.append(tasks_described_as)
