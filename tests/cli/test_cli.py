@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import json
 from pathlib import Path
 
@@ -83,6 +85,7 @@ def make_joint_dataset(root: Path, state_key: str = "observation.state") -> None
     dataset.finalize()
 
 
+@pytest.mark.e2e
 def test_train_ik_mlp_mixes_in_a_datasets_joints(tmp_path):
     root = tmp_path / "dataset"
     make_joint_dataset(root)
@@ -95,6 +98,7 @@ def test_train_ik_mlp_mixes_in_a_datasets_joints(tmp_path):
     assert out.is_file()
 
 
+@pytest.mark.e2e
 def test_train_ik_mlp_names_the_missing_dataset_feature(tmp_path):
     root = tmp_path / "dataset"
     make_joint_dataset(root, state_key="observation.joints")

@@ -57,6 +57,7 @@ def test_kinematics_and_task_suite_import_without_lerobot(module):
     assert done.stdout.strip() == "[]", done.stdout
 
 
+@pytest.mark.e2e
 def test_a_bad_setting_on_the_cli_names_the_field_and_its_choices(tmp_path):
     """draccus would hide a ValueError behind "Couldn't instantiate class KADPConfig"."""
     from helpers.cli import run, script

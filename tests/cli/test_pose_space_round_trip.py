@@ -7,6 +7,8 @@ be known is refused before any episode runs.
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import re
 import shutil
@@ -36,6 +38,7 @@ def test_erj_round_trip_gives_back_the_recorded_joints(pick_recording):
     assert len(erj_node_cm) == 8 and max(erj_node_cm) < 0.1
 
 
+@pytest.mark.e2e
 def test_recording_with_discarded_attempts_is_refused(pick_recording, tmp_path):
     copy = tmp_path / "pick"
     shutil.copytree(pick_recording, copy)

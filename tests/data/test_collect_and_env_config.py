@@ -97,6 +97,7 @@ def test_a_recording_of_an_older_expert_is_not_topped_up(tmp_path):
     assert json.loads((root / "kadp_collect.json").read_text())["kept"] == 1
 
 
+@pytest.mark.e2e
 def test_collect_never_overwrites_and_resumes(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -127,6 +128,7 @@ def test_collect_rejects_an_unknown_task(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.e2e
 def test_env_type_kadp_resolves_through_lerobots_registry():
     code = (
         "from lerobot.envs.configs import EnvConfig\n"
