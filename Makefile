@@ -1,7 +1,7 @@
 # Two commands do everything on a fresh machine:
 #   make quickstart   set up .venv (Python 3.12) if needed, then run the main job
 #   make test         set up .venv if needed, then run the fast test suite (about 8 minutes on 2 cores)
-# and one more runs everything, the end-to-end CLI tests included (about 30 minutes):
+# and one more runs everything, the end-to-end CLI tests included:
 #   make test-all     (about 25 minutes)
 VENV ?= .venv
 STAMP := $(VENV)/.kadp-installed
