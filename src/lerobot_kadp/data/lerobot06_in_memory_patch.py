@@ -8,6 +8,9 @@ the update that used it (29 ms per sample, 1.15x the update on 2 cores;
 ``docs/results/training_throughput.md``). LeRobot fixed the query upstream after 0.6
 (huggingface/lerobot pull request 4314), and the project targets 0.6.
 
+When to remove it: once the project requires a LeRobot release that contains that fix (0.7 or
+later); :func:`install` already leaves any LeRobot other than 0.6 untouched.
+
 What it does: :func:`install` (called when LeRobot's plugin discovery imports
 ``lerobot_policy_kadp``) wraps ``DatasetReader.get_item``. For a reader whose table is
 tabular (no image, video or depth features, no image transforms) and small (its Arrow table
