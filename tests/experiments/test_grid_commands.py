@@ -13,7 +13,8 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
     act = Cell("PushButtonElbow-v0", "LeRobot-ACT", 1000)
     assert data_folder(tmp_path, cloud) == tmp_path / "PushButtonElbow-v0" / "data"
     assert data_folder(tmp_path, act) == tmp_path / "PushButtonElbow-v0" / "data_cameras"
-    command = quickstart_command(tmp_path, act, {"steps": 10})
+    command = quickstart_command(tmp_path, act, {"steps": 10, "batch_size": 8})
+    assert command[command.index("--batch-size") + 1] == "8"
     assert Path(command[0]).name == "kadp-quickstart"
     assert command[command.index("--cameras") + 1] == ",".join(CAMERAS)
     assert command[command.index("--data") + 1] == str(data_folder(tmp_path, act))

@@ -21,6 +21,21 @@ def test_point_encoder_is_order_invariant_and_batched():
         encoder(torch.randn(2, 100, 4))
 
 
+def test_point_encoder_pools_before_its_last_relu_with_the_values_and_gradients_of_pooling_after():
+    torch.manual_seed(1)
+    encoder = PointCloudEncoder(out_dim=16)
+    points = torch.randn(3, 2, 64, 3, requires_grad=True)
+    features = encoder(points)
+    features.square().sum().backward()
+    fast_gradient = points.grad.clone()
+    points.grad = None
+    reference = encoder.project(encoder.per_point(points).max(dim=-2).values)  # ReLU on every point, then pool
+    reference.square().sum().backward()
+    assert torch.equal(features, reference)
+    torch.testing.assert_close(fast_gradient, points.grad, atol=1e-6, rtol=1e-5)
+    assert fast_gradient.abs().sum() > 0
+
+
 def test_unet_shapes_and_conditioning_matters():
     torch.manual_seed(0)
     net = CrossAttentionUNet1D(action_dim=25, cond_dim=32, down_dims=(32, 64, 128))

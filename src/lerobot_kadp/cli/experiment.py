@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--variants", nargs="+", default=["KADP"], metavar="VARIANT", help=f"of {list(VARIANTS)}")
     run.add_argument("--seeds", nargs="+", type=int, default=[1000, 1001], help="lerobot-train seeds")
     run.add_argument("--steps", type=int, help="override every recipe's training steps")
+    run.add_argument("--batch-size", type=int, help="override every recipe's training batch")
     run.add_argument("--episodes", type=int, help="override every recipe's demonstrations")
     run.add_argument("--eval-episodes", type=int, help="override every recipe's evaluation episodes")
     run.add_argument("--no-progress", action="store_true")
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         cells = grid(args.tasks, args.variants, args.seeds)
     except ValueError as error:
         parser.error(str(error))
-    overrides = {name: getattr(args, name) for name in ("steps", "episodes", "eval_episodes") if getattr(args, name)}
+    overrides = {name: getattr(args, name) for name in ("steps", "batch_size", "episodes", "eval_episodes") if getattr(args, name)}
     signal.signal(signal.SIGTERM, _interrupt)  # so that the running cell's processes are stopped too
     try:
         run_grid(args.output, cells, overrides, progress=not args.no_progress, reuse_training=args.reuse_training)

@@ -108,7 +108,8 @@ def quickstart_command(
     ``reuse_training``: evaluate the cell's finished training run again rather than train anew
     (an evaluation that was interrupted); a cell without a finished run trains as usual.
     """
-    flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes"}
+    flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes",
+             "batch_size": "--batch-size"}
     reuse = reuse_training and (trained_checkpoint(output, cell) / "model.safetensors").is_file()
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),

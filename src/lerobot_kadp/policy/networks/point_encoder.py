@@ -50,6 +50,18 @@ class PointCloudEncoder(nn.Module):
         self.out_dim = out_dim
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
+        """Max-pool of the per-point MLP, projected.
+
+        The last ReLU runs after the max-pool rather than before: ReLU is non-decreasing, so
+        max_p ReLU(y_p) = ReLU(max_p y_p) exactly, and the gradient reaches the same winning
+        points; the ReLU and its backward then touch one value per channel instead of one per
+        point and channel (the largest tensors of the training step). The layers and their
+        weights are those of ``per_point``, so checkpoints load unchanged.
+        """
         if points.shape[-1] != 3:
             raise ValueError(f"point clouds must have shape (..., P, 3), got {tuple(points.shape)}")
-        return self.project(self.per_point(points).max(dim=-2).values)
+        *features, last_relu = self.per_point
+        per_point = points
+        for layer in features:
+            per_point = layer(per_point)
+        return self.project(last_relu(per_point.max(dim=-2).values))
