@@ -98,6 +98,21 @@ def _add_rtc_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="RTC leftover length (default: LeRobot's --inference.rtc.execution_horizon default)")
 
 
+def _add_rollout_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "rollout", help="a trained policy's control step in lerobot-eval's loop, per part: encoder, denoiser, IK, ..."
+    )
+    parser.add_argument("--checkpoint", required=True, metavar="PRETRAINED_MODEL",
+                        help="a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+    parser.add_argument("--task", default=None, help="the gym_kadp task (default: the one it was trained beside)")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 8], help="envs stepped at once")
+    parser.add_argument("--inference-steps", type=int, nargs="+", default=None,
+                        help="DDIM steps to time (default: the checkpoint's num_inference_steps)")
+    parser.add_argument("--chunks", type=int, default=20, help="timed chunks per row")
+    parser.add_argument("--warmup", type=int, default=2, help="untimed chunks first (the first traces the network)")
+    parser.add_argument("--seed", type=int, default=1000, help="first env seed")
+
+
 def _add_recording_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "recording", help="kadp-collect's durable episode write vs. LeRobot's writer, seconds per episode"
@@ -248,6 +263,31 @@ def _run_rtc(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple
     return figures, format_rtc_table(figures)
 
 
+def _run_rollout(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
+    """``kadp-bench rollout``: (figures, table); bad options end in ``parser.error`` before any work."""
+    from lerobot_kadp.benchmarks.policy_variants import missing_checkpoint_files
+    from lerobot_kadp.benchmarks.rollout import env_config_of, format_rollout_table, run_rollout_benchmark
+
+    missing = missing_checkpoint_files(args.checkpoint)
+    if missing:
+        parser.error(f"--checkpoint {args.checkpoint} lacks {missing}; "
+                     "expected a saved KADP policy folder (.../checkpoints/last/pretrained_model)")
+    if args.task is not None:
+        _checked_tasks(parser, [args.task])
+    if min(args.batch_sizes) < 1 or min(args.inference_steps or [1]) < 1 or args.chunks < 1 or args.warmup < 0:
+        parser.error("--batch-sizes, --inference-steps and --chunks must be >= 1, --warmup >= 0")
+    try:
+        env_config_of(args.checkpoint, args.task)
+    except ValueError as error:
+        parser.error(str(error))
+    figures = run_rollout_benchmark(
+        args.checkpoint, task=args.task, batch_sizes=tuple(args.batch_sizes),
+        inference_steps=tuple(args.inference_steps) if args.inference_steps else None,
+        chunks=args.chunks, warmup=args.warmup, seed=args.seed,
+    )
+    return figures, format_rollout_table(figures)
+
+
 def _run_recording(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, str]:
     """``kadp-bench recording``: (figures, table); bad options end in ``parser.error`` before any work."""
     from lerobot_kadp.benchmarks.recording import format_recording_table, run_recording_benchmark
@@ -269,6 +309,7 @@ RUNNERS = {
     "policy": _run_policy,
     "data-loading": _run_data_loading,
     "rtc": _run_rtc,
+    "rollout": _run_rollout,
     "recording": _run_recording,
 }
 """Benchmark name -> its runner."""
@@ -289,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_data_loading_parser(subparsers)
     _add_recording_parser(subparsers)
     _add_rtc_parser(subparsers)
+    _add_rollout_parser(subparsers)
     args = parser.parse_args(argv)
     import torch
 

@@ -13,6 +13,7 @@ from lerobot_kadp.kinematics.fk import MuJoCoNodeKinematics, NodeForwardKinemati
 from lerobot_kadp.kinematics.ik import IKOptions, IKResult, NodeIK
 from lerobot_kadp.kinematics.model import KinematicModel, build_kinematic_model
 from lerobot_kadp.kinematics.registry import get_description, get_node_set
+from lerobot_kadp.stage_timing import IK, stage
 
 
 MUJOCO_FK_MAX_BATCH = 512
@@ -113,10 +114,11 @@ class RobotKinematics:
             q_init = q_init.detach().cpu().numpy()
         if torch.is_tensor(pinned_values):
             pinned_values = pinned_values.detach().cpu().numpy()
-        return self._ik.solve(
-            nodes, q_init, chain=chain, pinned_joint=pinned_joint, pinned_values=pinned_values,
-            max_iterations=max_iterations,
-        )
+        with stage(IK):
+            return self._ik.solve(
+                nodes, q_init, chain=chain, pinned_joint=pinned_joint, pinned_values=pinned_values,
+                max_iterations=max_iterations,
+            )
 
     def random_configurations(self, count: int, margin: float = 0.0, seed: int | None = None) -> np.ndarray:
         """``count`` configurations uniform in the limit box shrunk by ``margin`` of each range."""

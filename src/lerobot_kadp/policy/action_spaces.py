@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-from diffusers import DDIMScheduler
 from torch import Tensor
 
 from lerobot_kadp.kinematics import RobotKinematics, load_robot
@@ -181,7 +180,7 @@ class ActionSpace:
 
         With ``prefix`` each step's clean prediction is inpainted with :meth:`encode` of its joints.
         """
-        scheduler = DDIMScheduler.from_config(self.sample_scheduler.config)
+        scheduler = self.sample_scheduler  # stateless between steps (see GripperRidingDenoiser)
         scheduler.set_timesteps(self.diffusion.num_inference_steps)
         target = None if prefix is None else self.encode(prefix.joints)
         sample = noise

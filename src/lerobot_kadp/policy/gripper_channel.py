@@ -17,6 +17,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from torch import Tensor
 
 from lerobot_kadp.kinematics.command_limits import GRIPPER_CLOSE_THRESHOLD
+from lerobot_kadp.stage_timing import DENOISER, stage
 
 if TYPE_CHECKING:  # rtc_inpainting imports this module
     from lerobot_kadp.policy.rtc_inpainting import ChunkPrefix
@@ -60,14 +61,17 @@ class GripperRidingDenoiser:
         self.tokens = tokens
         self.device = tokens.device
         self.gripper = gripper_noise.to(torch.float32)
-        self.scheduler = DDIMScheduler.from_config(template.config)
+        # DDIM's step keeps no state between calls: the arm's scheduler serves the channel too
+        # (a fresh one per chunk cost 8 ms of configuration parsing).
+        self.scheduler = template
         self.scheduler.set_timesteps(num_inference_steps)
 
     def __call__(self, arm: Tensor, timesteps: Tensor) -> Tensor:
         """arm (B, T, ...) noisy arm features -> their predicted clean value, same shape."""
         batch, horizon = arm.shape[:2]
         sample = torch.cat([arm.reshape(batch, horizon, -1), self.gripper], dim=-1)
-        prediction = self.network(sample.to(self.device), timesteps.to(self.device), self.tokens).cpu().float()
+        with stage(DENOISER):
+            prediction = self.network(sample.to(self.device), timesteps.to(self.device), self.tokens).cpu().float()
         gripper = prediction[..., -1:]
         if self.prefix is not None:
             gripper = self.prefix.blend(gripper, self.prefix.gripper_channel)

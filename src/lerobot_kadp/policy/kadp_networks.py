@@ -27,6 +27,7 @@ from lerobot_kadp.policy.networks.image_encoder import CameraEncoders, ImageEnco
 from lerobot_kadp.policy.networks.point_encoder import PointCloudEncoder
 from lerobot_kadp.policy.traced_inference import TracedInference
 from lerobot_kadp.policy.networks.unet import CrossAttentionUNet1D
+from lerobot_kadp.stage_timing import ENCODER, stage
 
 logger = logging.getLogger(__name__)
 
@@ -245,4 +246,6 @@ class KADPModel(nn.Module):
         warm-started from ``current_joints`` (B, J), by the acting networks; the observation
         as :meth:`compute_loss` takes it."""
         encoder, unet = self.acting_networks()
-        return self.action_space.sample(unet, encoder(clouds, states, images), noise, current_joints)
+        with stage(ENCODER):
+            tokens = encoder(clouds, states, images)
+        return self.action_space.sample(unet, tokens, noise, current_joints)
