@@ -15,6 +15,7 @@ from helpers.cli import run, script
 from helpers.cli import collect
 
 from lerobot_kadp.benchmarks.policy_variants import KADP_VARIANTS, REFERENCE, known_variants
+from lerobot_kadp.benchmarks.train_step_parts import PARTS
 
 TINY = ("--steps", "2", "--chunks", "2", "--warmup", "1", "--batch-size", "2", "--frames", "12")
 
@@ -65,6 +66,10 @@ def test_every_variant_gets_figures_and_ratios_against_diffusion(tmp_path):
     for size, row in batched["by_batch_size"].items():
         assert positive_finite(row["median_s"]) and math.isclose(row["per_env_s"], row["median_s"] / int(size))
     assert math.isclose(batched["by_batch_size"]["1"]["vs_separate_chunks"], 1.0)
+    parts = figures["kadp_training_step_parts_s"]
+    assert list(parts) == ["whole_step", *PARTS, "rest"]
+    assert all(positive_finite(parts[name]) for name in ("whole_step", *PARTS))
+    assert math.isclose(parts["rest"], parts["whole_step"] - sum(parts[name] for name in PARTS))
 
 
 @pytest.mark.e2e
@@ -81,6 +86,17 @@ def test_a_recorded_dataset_and_a_subset_of_variants(tmp_path):
     assert "kadp " in table and "diffusion" in table and "joint" not in table
     assert "vs diffusion" in table and "the paper's 0.13 s" in table
     assert "prep s" in table and "with preprocessing" in table
+
+
+def test_the_training_step_table_gives_each_part_its_share_of_the_step_and_of_diffusions():
+    from lerobot_kadp.benchmarks.train_step_parts import format_training_parts
+
+    medians = {"whole_step": 0.2, "observation_encoder": 0.05, "denoiser": 0.1, "forward_process": 0.01,
+               "optimizer": 0.02, "rest": 0.02}
+    lines = format_training_parts("kadp", medians, reference_step_s=0.1)
+    encoder = next(line for line in lines if "observation_encoder" in line).split()
+    assert encoder[1:] == ["50.0", "25%", "50%", "of", "diffusion's"]
+    assert len(lines) == 1 + len(PARTS) + 2
 
 
 def test_unknown_variant_names_the_known_ones():

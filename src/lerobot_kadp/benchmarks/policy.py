@@ -69,6 +69,7 @@ from lerobot_kadp.benchmarks.policy_variants import (
     observation_only,
 )
 from lerobot_kadp.benchmarks.timing import summarize_ms
+from lerobot_kadp.benchmarks.train_step_parts import format_training_parts, measure_training_parts
 
 TARGET_RATIO_VS_DIFFUSION = 1.5
 TARGET_CHUNK_LATENCY_S = 0.13
@@ -208,6 +209,8 @@ def run_policy_benchmark(
         convert = ReferenceInputs(episodes, env_state_points)
         built.append(build_reference(env_state_points, train, obs, seed, convert))
     timings = measure(built, warmup, steps, chunks, seed)
+    kadp = next((v for v in built if v.name == "kadp"), None)
+    training_parts = None if kadp is None else measure_training_parts(kadp, steps, warmup)
     batched_name, batched = None, {}
     acting = [v for v in built if v.name in (TRAINED, "kadp")]
     if acting and chunk_batch_sizes:
@@ -233,6 +236,7 @@ def run_policy_benchmark(
         },
         "variants": rows,
         "batched_chunks": {"variant": batched_name, "by_batch_size": batched},
+        "kadp_training_step_parts_s": training_parts,
         "ratios_vs_diffusion": _ratios(rows),
         "targets": {"ratio_vs_diffusion": TARGET_RATIO_VS_DIFFUSION, "chunk_latency_s": TARGET_CHUNK_LATENCY_S},
         "chunk_latency_vs_target": {
@@ -303,6 +307,10 @@ def format_policy_table(figures: dict) -> str:
         for size, row in batched["by_batch_size"].items():
             lines.append(f"    B={size:<3} {row['median_s']:.3f} s  ({row['per_env_s']:.3f} s per env, "
                          f"x{row['vs_separate_chunks']:.2f} of {size} separate chunks)")
+    parts = figures.get("kadp_training_step_parts_s")
+    if parts:
+        reference = figures["variants"].get(REFERENCE)
+        lines += format_training_parts("kadp", parts, reference["train_step"]["median_s"] if reference else None)
     for name, ratio in figures["chunk_latency_vs_target"].items():
         lines.append(
             f"  {name:<12} chunk {figures['variants'][name]['chunk']['median_s']:.3f} s = x{ratio:.2f} the paper's "

@@ -45,6 +45,11 @@ OBSERVATIONS = ("auto", "pointcloud", "cameras", "both")
 """What the policy conditions on; ``auto`` takes what the dataset has (both when it has both)."""
 CAMERA_PREFIX = f"{OBS_IMAGES}."
 """Camera ``<name>`` is the feature ``observation.images.<name>``."""
+SHARED_ROBOT_TYPES: dict[str, str] = {"so_follower": "so101_follower"}
+"""``robot_type`` values LeRobot writes for more than one arm -> the robot type of the built-in arm
+they are read as. LeRobot 0.6 drives ``--robot.type=so100_follower`` and ``so101_follower`` with one
+class, whose name ``so_follower`` is what ``lerobot-record`` writes; the SO-101 is the built-in arm
+of the two (an SO-100 is described in a file: ``--policy.robot_file``)."""
 
 # Sizes per preset: (encoder hidden dims, encoder output dim, U-Net down dims, points the
 # encoder reads; 0 = every point of the cloud). On a CPU the per-point MLP dominates a
@@ -443,8 +448,15 @@ class KADPConfig(PreTrainedConfig):
         left unset (nodes, workspace box, gripper opening, constraints) follow the new arm.
         A named arm is kept; a dataset of another known arm only gets a warning, since the
         shape checks catch arms that differ in their joints and nothing catches the rest.
+        A ``robot_type`` LeRobot shares between arms (:data:`SHARED_ROBOT_TYPES`: the
+        ``so_follower`` that ``lerobot-record`` writes for an SO-101) is read as the built-in arm
+        it maps to, with a warning naming the assumption; the caller then checks the dataset's
+        joint names against that arm's convention (:meth:`set_dataset_feature_metadata`).
         """
         target = robot_for_dataset_type(robot_type)
+        shared = target is None and robot_type in SHARED_ROBOT_TYPES
+        if shared:
+            target = robot_for_dataset_type(SHARED_ROBOT_TYPES[robot_type])
         if target is None or target == self.robot:
             return None
         if not self._robot_left_unset:
@@ -453,6 +465,12 @@ class KADPConfig(PreTrainedConfig):
                 robot_type, self.robot,
             )
             return None
+        if shared:
+            logger.warning(
+                "KADP: the dataset's robot_type %r names more than one arm in LeRobot; reading it as %r, the "
+                "built-in arm %r (another arm: describe it in a file and pass --policy.robot_file=PATH)",
+                robot_type, SHARED_ROBOT_TYPES[robot_type], target,
+            )
         self.robot = target
         for name in self._robot_settings_left_unset:
             setattr(self, name, None)
