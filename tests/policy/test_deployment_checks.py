@@ -82,6 +82,25 @@ def test_training_from_a_dataset_records_its_task_and_robot_type(pick_checkpoint
     assert check.checkpoint == str(pick_checkpoint)
 
 
+def test_the_command_rate_is_the_datasets_fps_unless_one_is_set(pick_checkpoint, pick_recording):
+    from gym_kadp.arm_env import CONTROL_PERIOD
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    from lerobot_kadp.policy.configuration_kadp import DEFAULT_CONTROL_FPS
+
+    meta = LeRobotDatasetMetadata("local/test_pick", root=pick_recording)
+    assert json.loads((pick_checkpoint / "config.json").read_text())["control_fps"] == float(meta.fps)
+    assert DEFAULT_CONTROL_FPS == 1.0 / CONTROL_PERIOD  # a policy made without a dataset runs at gym_kadp's rate
+    recorded_at_30 = KADPConfig(device="cpu")
+    recorded_at_30.remember_training_data(type("Meta", (), {"fps": 30, "tasks": None, "robot_type": None})())
+    assert recorded_at_30.control_fps == 30.0
+    assert recorded_at_30.max_joint_step([3.0]) == [0.1]  # 3 rad/s over one 30 Hz period
+    named = KADPConfig(device="cpu", control_fps=50.0)
+    named.remember_training_data(type("Meta", (), {"fps": 30, "tasks": None, "robot_type": None})())
+    assert named.control_fps == 50.0
+    assert KADPConfig(device="cpu").command_rate == DEFAULT_CONTROL_FPS
+
+
 def test_a_checkpoint_saved_before_the_fields_existed_loads_and_checks_no_task(tiny_checkpoint, tmp_path, caplog):
     old = tmp_path / "old"
     shutil.copytree(tiny_checkpoint, old)

@@ -222,7 +222,7 @@ def test_chunks_are_rate_limited_from_the_current_joints(panda, action_space):
     batch = observation(panda)
     actions = policy.predict_action_chunk(batch, generator=torch.Generator().manual_seed(0))
     assert_safe_actions(actions, panda)
-    max_step = torch.as_tensor(panda.velocity_limits, dtype=torch.float32) / policy.config.control_fps
+    max_step = torch.as_tensor(panda.velocity_limits, dtype=torch.float32) / policy.config.command_rate
     path = torch.cat([batch["observation.state"][:, -1:, :7], actions[..., :7]], dim=1)
     assert (path.diff(dim=1).abs() <= max_step + 1e-6).all()
 

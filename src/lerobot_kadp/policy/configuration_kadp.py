@@ -78,6 +78,9 @@ def _default_normalization() -> dict[str, NormalizationMode]:
     }
 
 
+DEFAULT_CONTROL_FPS = 10.0
+"""Commands per second of a policy trained on no dataset that says its rate: gym_kadp's 10 Hz."""
+
 MAX_RECORDED_TASKS = 64
 """Most task descriptions a checkpoint records (see :meth:`KADPConfig.remember_training_data`)."""
 
@@ -153,8 +156,10 @@ class KADPConfig(PreTrainedConfig):
         gripper_max_opening: the state's gripper opening when fully open (the Panda's
             finger distance, 0.08 m); the observed opening is scaled by it. Unset, the
             arm's own value.
-        control_fps: rate at which commands are sent (gym_kadp runs at 10 Hz); with the
-            arm's speed limits it sets the largest joint change per command.
+        control_fps: rate at which commands are sent; with the arm's speed limits it sets
+            the largest joint change per command. Unset, the training dataset's fps (the
+            rate its actions were recorded at, e.g. 30 for ``lerobot-record``'s default),
+            else :data:`DEFAULT_CONTROL_FPS` (gym_kadp's 10 Hz); saved resolved.
         preset: ``cpu`` or ``paper``; fills ``encoder_dims``, ``encoder_out_dim``,
             ``down_dims`` and ``encoder_points`` when those are left unset.
         encoder_points: the point cloud is thinned to this many points by farthest point
@@ -229,7 +234,7 @@ class KADPConfig(PreTrainedConfig):
     workspace_low: tuple[float, float, float] | None = None
     workspace_high: tuple[float, float, float] | None = None
     gripper_max_opening: float | None = None
-    control_fps: float = 10.0
+    control_fps: float | None = None
 
     preset: str = "cpu"
     encoder_dims: tuple[int, ...] | None = None
@@ -384,7 +389,7 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(
                 f"ema_max_decay must be in [0, 1) and ema_power > 0, got {self.ema_max_decay} and {self.ema_power}"
             )
-        if not self.control_fps > 0:
+        if self.control_fps is not None and not self.control_fps > 0:
             raise SettingError(f"control_fps must be > 0, got {self.control_fps}")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
             raise SettingError(
@@ -478,7 +483,8 @@ class KADPConfig(PreTrainedConfig):
         return target
 
     def remember_training_data(self, dataset_meta: Any) -> None:
-        """Record the training dataset's task descriptions and robot type (saved in config.json).
+        """Record the training dataset's task descriptions, robot type and, when no control rate
+        was set, its fps as the rate commands are sent at (saved in config.json).
 
         ``dataset_meta`` is LeRobot's ``LeRobotDatasetMetadata`` (``tasks``: a table indexed by
         the task descriptions; ``robot_type``). A dataset of more than
@@ -486,6 +492,9 @@ class KADPConfig(PreTrainedConfig):
         deployment check could judge: they are left unrecorded (None, not checked).
         """
         self.trained_tasks = _task_descriptions(getattr(dataset_meta, "tasks", None))
+        fps = getattr(dataset_meta, "fps", None)
+        if self.control_fps is None and fps:
+            self.control_fps = float(fps)
         robot_type = getattr(dataset_meta, "robot_type", None)
         self.trained_robot_type = str(robot_type) if robot_type else None
 
@@ -512,7 +521,12 @@ class KADPConfig(PreTrainedConfig):
 
     def max_joint_step(self, velocity_limits) -> list[float]:
         """Largest joint change per command (rad): speed limit times one control period."""
-        return [float(v) / self.control_fps for v in velocity_limits]
+        return [float(v) / self.command_rate for v in velocity_limits]
+
+    @property
+    def command_rate(self) -> float:
+        """Commands per second: ``control_fps``, or :data:`DEFAULT_CONTROL_FPS` while it is unset."""
+        return DEFAULT_CONTROL_FPS if self.control_fps is None else float(self.control_fps)
 
     @property
     def num_joints(self) -> int:
