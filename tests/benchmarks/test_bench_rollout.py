@@ -6,8 +6,8 @@ import json
 import math
 
 import pytest
-
 from helpers.cli import run, script
+
 from lerobot_kadp.benchmarks.rollout import CHUNK_COLUMNS, env_config_of
 from lerobot_kadp.cli.bench import main
 from lerobot_kadp.stage_timing import DENOISER, ENCODER, IK, recording, stage
@@ -21,9 +21,8 @@ def test_stages_are_recorded_inside_a_recording_only():
             pass
         with stage(IK):
             pass
-        with recording() as inner:
-            with stage(DENOISER):
-                pass
+        with recording() as inner, stage(DENOISER):
+            pass
         with stage(ENCODER):
             pass
     assert set(outer) == {IK, ENCODER} and outer[IK] >= 0 and outer[ENCODER] >= 0

@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 import pytest
-
 from helpers.cli import run, script
 
 WIDTH, HEIGHT = 64, 48
@@ -48,16 +47,18 @@ def test_lerobot_record_so101_camera_dataset_trains_and_evaluates_with_ordinary_
     pytest.importorskip("scservo_sdk", reason="LeRobot builds its SO follower only with the Feetech SDK: "
                         "pip install 'lerobot[feetech]'")
     import torch
+    from helpers.lerobot_record_layout import record_so101_two_camera_dataset
     from lerobot.configs.dataset import DatasetRecordConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.processor import PolicyProcessorPipeline, TransitionKey
     from lerobot.robots.so_follower import SO101Follower
 
     import lerobot_policy_kadp  # noqa: F401  (registers KADP's processor steps, as LeRobot's CLIs do)
-    from helpers.lerobot_record_layout import record_so101_two_camera_dataset
     from lerobot_kadp.kinematics import load_robot
     from lerobot_kadp.policy.configuration_kadp import KADPConfig
-    from lerobot_kadp.policy.joint_convention_processor import KADPJointConventionProcessorStep
+    from lerobot_kadp.policy.joint_convention_processor import (
+        KADPJointConventionProcessorStep,
+    )
 
     recorded = record_so101_two_camera_dataset(tmp_path / "data", "local/so101_record", width=WIDTH, height=HEIGHT)
     info = json.loads((recorded.root / "meta" / "info.json").read_text())

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
-import torch.nn.functional as F  # noqa: N812
+import torch.nn.functional as F
 
 from lerobot_kadp.benchmarks.policy_variants import BenchedPolicy
 
