@@ -80,10 +80,15 @@ def test_lerobot_rollout_accepts_kadp_for_real_time_chunking(policy):
 
 def test_the_default_arguments_give_todays_chunk_bit_for_bit(policy):
     today = chunk(policy)
-    assert torch.equal(chunk(policy, inference_delay=0, prev_chunk_left_over=None), today)
-    # Nothing to follow: no delay, or a leftover of LeRobot's zero padding only.
-    assert torch.equal(chunk(policy, inference_delay=0, prev_chunk_left_over=leftover(policy)), today)
-    assert torch.equal(chunk(policy, inference_delay=2, prev_chunk_left_over=torch.zeros(10, 8)), today)
+    assert today.shape[1] == policy.config.n_action_steps
+    # LeRobot's RTC engine always passes both arguments: the chunk then runs to the horizon's
+    # end, and its first n_action_steps rows are today's, bit for bit, when there is nothing
+    # to follow: no leftover, no delay, or a leftover of LeRobot's zero padding only.
+    length = policy.config.horizon - policy.config.n_obs_steps + 1
+    for delay, previous in ((0, None), (0, leftover(policy)), (2, torch.zeros(10, 8))):
+        real_time = chunk(policy, inference_delay=delay, prev_chunk_left_over=previous)
+        assert real_time.shape[1] == length == policy.rtc_chunk_length
+        assert torch.equal(real_time[:, : today.shape[1]], today)
 
 
 @pytest.mark.parametrize("delay", [1, 2, 4])
@@ -95,7 +100,7 @@ def test_the_first_delay_actions_follow_the_leftover(policy, delay):
     torch.testing.assert_close(new[:, :delay, :7], held_as_commands(policy, previous[:, :delay, :7]),
                                atol=IK_TOLERANCE, rtol=0)
     assert torch.equal(new[:, :delay, 7], previous[:, :delay, 7])
-    assert new.shape == today.shape
+    assert new.shape[1] == policy.rtc_chunk_length
     assert_safe(policy, new, reference=previous[:, 0, :7])
     assert_safe(policy, today, reference=current_joints(policy))
 
@@ -137,9 +142,10 @@ def test_bad_rtc_inputs_say_what_was_expected():
         chunk(policy, inference_delay=1, prev_chunk_left_over=torch.zeros(3, 4, 8))
     with pytest.raises(ValueError, match=r"got \(2, 0, 8\)"):
         chunk(policy, inference_delay=1, prev_chunk_left_over=good[:, :0])
-    with pytest.raises(ValueError, match=r"inference_delay must be in \[0, 4\] \(n_action_steps.*got 5"):
-        chunk(policy, inference_delay=5, prev_chunk_left_over=good)
-    with pytest.raises(ValueError, match=r"inference_delay must be in \[0, 4\].*got -1"):
+    longest = policy.rtc_chunk_length
+    with pytest.raises(ValueError, match=rf"inference_delay must be in \[0, {longest}\] \(the actions one chunk.*got {longest + 1}"):
+        chunk(policy, inference_delay=longest + 1, prev_chunk_left_over=good)
+    with pytest.raises(ValueError, match=rf"inference_delay must be in \[0, {longest}\].*got -1"):
         chunk(policy, inference_delay=-1)
     with pytest.raises(TypeError, match=r"inference_delay must be an integer number of control steps, got 1.5"):
         chunk(policy, inference_delay=1.5, prev_chunk_left_over=good)
@@ -273,5 +279,5 @@ def test_kadp_bench_rtc_runs_sync_and_rtc_on_kadp_sim(rtc_checkpoint, tmp_path, 
     for row in figures["results"]:
         assert row["mean_steps"] == 6 and 0 <= row["success_rate"] <= 1 and row["chunks"] >= 1
     with pytest.raises(SystemExit):
-        main(["rtc", "--checkpoint", str(rtc_checkpoint), "--delays", "9"])
-    assert "delays must be in [0, 8]" in capsys.readouterr().err
+        main(["rtc", "--checkpoint", str(rtc_checkpoint), "--delays", "16"])
+    assert "delays must be in [0, 15]" in capsys.readouterr().err  # horizon 16 from its second step on

@@ -42,11 +42,13 @@ DEFAULT_DELAYS = (0, 1, 2, 3)
 
 
 def delay_problem(checkpoint: str | Path, delays: tuple[int, ...]) -> str | None:
-    """What is wrong with ``delays`` for the checkpoint (each in [0, its n_action_steps]), or None."""
-    chunk_length = json.loads((Path(checkpoint) / "config.json").read_text())["n_action_steps"]
+    """What is wrong with ``delays`` for the checkpoint (each in [0, the actions of its RTC chunk:
+    the horizon from the current step on]), or None."""
+    config = json.loads((Path(checkpoint) / "config.json").read_text())
+    chunk_length = config["horizon"] - (config["n_obs_steps"] - 1)
     bad = [d for d in delays if not 0 <= d <= chunk_length]
     if bad:
-        return f"delays must be in [0, {chunk_length}] (the checkpoint's n_action_steps, one chunk), got {bad}"
+        return f"delays must be in [0, {chunk_length}] (the checkpoint's RTC chunk, its horizon from now on), got {bad}"
     return None
 
 
@@ -60,8 +62,14 @@ class Deployment:
     task: str
     chunk_seconds: list[float] = field(default_factory=list)
 
-    def chunk(self, robot: Any, observation: dict[str, Any], delay: int, leftover: Tensor | None) -> tuple[Tensor, Tensor]:
-        """(the policy's chunk (n, A) before the postprocessor, the commands (n, A) after it)."""
+    def chunk(
+        self, robot: Any, observation: dict[str, Any], delay: int | None, leftover: Tensor | None
+    ) -> tuple[Tensor, Tensor]:
+        """(the policy's chunk (n, A) before the postprocessor, the commands (n, A) after it).
+
+        ``delay`` None asks as the synchronous engine does (no RTC arguments: ``n_action_steps``
+        actions); an integer as LeRobot's RTC engine does (both arguments, the longer chunk).
+        """
         from lerobot.policies.utils import prepare_observation_for_inference
         from lerobot.utils.feature_utils import (
             build_dataset_frame,
@@ -73,9 +81,8 @@ class Deployment:
         frame = build_dataset_frame(features, observation, prefix="observation")
         batch = prepare_observation_for_inference(frame, torch.device("cpu"), self.task, robot.robot_type)
         batch["task"] = [self.task]
-        actions = self.policy.predict_action_chunk(
-            self.preprocessor(batch), inference_delay=delay, prev_chunk_left_over=leftover
-        )
+        rtc = {} if delay is None else {"inference_delay": delay, "prev_chunk_left_over": leftover}
+        actions = self.policy.predict_action_chunk(self.preprocessor(batch), **rtc)
         processed = self.postprocessor(actions)
         self.chunk_seconds.append(time.perf_counter() - start)
         return actions.squeeze(0).cpu(), processed.squeeze(0).cpu()
@@ -176,7 +183,7 @@ def run_episode(deployment: Deployment, robot: Any, mode: str, delay: int, execu
     while going:
         if mode == "sync":
             observation = robot.get_observation()
-            original, processed = deployment.chunk(robot, observation, 0, None)
+            original, processed = deployment.chunk(robot, observation, None, None)
             for _ in range(delay):
                 if not (going := _send(robot, hold, False, trace, keys)):
                     break
@@ -245,7 +252,7 @@ def run_rtc_benchmark(
     ``execution_horizon`` defaults to LeRobot's RTC default; ``episode_steps`` to the task's limit.
 
     Raises:
-        ValueError: an unknown mode, or a delay outside [0, the checkpoint's ``n_action_steps``]
+        ValueError: an unknown mode, or a delay outside [0, the checkpoint's RTC chunk length]
             (:func:`delay_problem`; the policy refuses such a delay too).
 
     One function on purpose: it is the measurement protocol, read top to bottom; the order of
@@ -298,6 +305,7 @@ def run_rtc_benchmark(
             "checkpoint": str(checkpoint), "task": task, "episodes": episodes, "seed": seed,
             "episode_steps": episode_steps, "execution_horizon": horizon, "control_period_s": CONTROL_PERIOD,
             "action_space": config.action_space, "horizon": config.horizon, "n_action_steps": config.n_action_steps,
+            "rtc_chunk_length": deployment.policy.rtc_chunk_length,
         },
         "results": results,
     }
@@ -310,7 +318,7 @@ def _figure(value: float | None, digits: int = 3) -> str:
 def format_rtc_table(figures: dict) -> str:
     s = figures["settings"]
     title = (
-        f"kadp-bench rtc: {s['checkpoint']} ({s['action_space']}, {s['n_action_steps']} actions a chunk), {s['task']}, "
+        f"kadp-bench rtc: {s['checkpoint']} ({s['action_space']}, {s['n_action_steps']} actions a sync chunk, {s.get('rtc_chunk_length', '-')} an RTC one), {s['task']}, "
         f"{s['episodes']} episode(s) from seed {s['seed']}, execution horizon {s['execution_horizon']}, "
         f"period {s['control_period_s']} s; jump rad, jerk rad/s^3, boundary / within a chunk"
     )

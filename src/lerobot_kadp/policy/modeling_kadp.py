@@ -201,6 +201,11 @@ class KADPPolicy(PreTrainedPolicy):
             self._queues[ACTION].extend(chunk.transpose(0, 1))
         return self._queues[ACTION].popleft()
 
+    @property
+    def rtc_chunk_length(self) -> int:
+        """Actions a real-time-chunking chunk holds: every step of the horizon from the current one on."""
+        return self.config.horizon - (self.config.n_obs_steps - 1)
+
     def supports_rtc(self) -> bool:
         """Real-time chunking: ``lerobot-rollout --inference.type=rtc`` may drive this policy
         (:meth:`predict_action_chunk` takes ``inference_delay`` and ``prev_chunk_left_over``)."""
@@ -212,10 +217,11 @@ class KADPPolicy(PreTrainedPolicy):
         batch: dict[str, Tensor],
         noise: Tensor | None = None,
         generator: torch.Generator | None = None,
-        inference_delay: int = 0,
+        inference_delay: int | None = None,
         prev_chunk_left_over: Tensor | None = None,
     ) -> Tensor:
-        """The ``n_action_steps`` actions (B, n_action_steps, J + 1) to execute from the current step on.
+        """The ``n_action_steps`` actions (B, n_action_steps, J + 1) to execute from the current step on
+        (under real-time chunking, every executable step of the horizon: :attr:`rtc_chunk_length`).
 
         As LeRobot's own diffusion policy, the predicted horizon starts at the oldest
         observation step and the executable actions are its steps ``n_obs_steps - 1`` on.
@@ -229,7 +235,11 @@ class KADPPolicy(PreTrainedPolicy):
         warm start is the latest observed configuration. ``noise`` (see
         :meth:`noise_shape`) or ``generator`` make the result reproducible.
 
-        Real-time chunking (``lerobot-rollout --inference.type=rtc``): ``prev_chunk_left_over``
+        Real-time chunking (``lerobot-rollout --inference.type=rtc``, which always passes both
+        RTC arguments, ``None`` leftover on its first call): the chunk holds every executable
+        step of the horizon (:attr:`rtc_chunk_length`, its first ``n_action_steps`` rows those
+        of the chunk without RTC), so that the next call's leftover carries the plan beyond
+        the steps the robot executes meanwhile. ``prev_chunk_left_over``
         (T, J + 1) or (B, T, J + 1) is the last chunk's unexecuted rows as this method
         returned them, and the first ``inference_delay`` actions of the new chunk follow
         them (inpainted during sampling in the action space's own diffused space, see
@@ -237,13 +247,13 @@ class KADPPolicy(PreTrainedPolicy):
         released towards the new plan. The rate limit then chains from the leftover's
         first row instead of the observed joints, so that the actions LeRobot executes
         (from row ``inference_delay`` on) continue the leftover rows the robot executed
-        meanwhile. With the defaults (0, None) the chunk is exactly the one without RTC.
+        meanwhile. With the defaults (None, None) the chunk is exactly the one without RTC.
 
         Raises:
             DeploymentMismatchError: (a ``ValueError``) an observation unlike the trained ones:
                 another point count, arm or camera set, or depth images without the cloud
                 (:mod:`~lerobot_kadp.policy.deployment_checks`; another task only warns).
-            ValueError: a batch, ``noise``, ``inference_delay`` (outside ``[0, n_action_steps]``)
+            ValueError: a batch, ``noise``, ``inference_delay`` (outside ``[0, rtc_chunk_length]``)
                 or ``prev_chunk_left_over`` of the wrong shape, naming the one expected.
             TypeError: an ``inference_delay`` that is no integer, a leftover that is no tensor.
         """
@@ -256,9 +266,11 @@ class KADPPolicy(PreTrainedPolicy):
         noise = noise.detach().cpu().to(torch.float32)
         if tuple(noise.shape) != self.noise_shape(batch_size):
             raise ValueError(f"noise must have shape {self.noise_shape(batch_size)}, got {tuple(noise.shape)}")
+        real_time = inference_delay is not None or prev_chunk_left_over is not None
+        length = self.rtc_chunk_length if real_time else self.config.n_action_steps
         prefix = prefix_from_leftover(
-            prev_chunk_left_over, inference_delay, batch_size=batch_size, horizon=self.config.horizon,
-            first_executed=self.config.n_obs_steps - 1, chunk_length=self.config.n_action_steps,
+            prev_chunk_left_over, 0 if inference_delay is None else inference_delay, batch_size=batch_size,
+            horizon=self.config.horizon, first_executed=self.config.n_obs_steps - 1, chunk_length=length,
             lower=self._lower, upper=self._upper,
         )
         current = joints[:, -1].detach().cpu().double().numpy()
@@ -268,7 +280,7 @@ class KADPPolicy(PreTrainedPolicy):
         arm, gripper = chunk.joints, chunk.gripper
         command_error_m, prediction_error_m = chunk.command_ik_error, chunk.prediction_ik_error
         start = self.config.n_obs_steps - 1
-        executed = slice(start, start + self.config.n_action_steps)
+        executed = slice(start, start + length)
         # The rate limit's chain starts at the robot's joints, or under RTC at the leftover's
         # first row: the command due next, already limited from the ones before it.
         reference = torch.as_tensor(current, dtype=torch.float32) if prefix is None else prefix.joints[:, start]

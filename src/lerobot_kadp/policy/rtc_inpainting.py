@@ -148,7 +148,7 @@ def prefix_from_leftover(
         batch_size: B of the observation batch.
         horizon: H, the predicted horizon.
         first_executed: the horizon step of the chunk's first executable action.
-        chunk_length: the actions the chunk returns (``n_action_steps``).
+        chunk_length: the actions the chunk returns (under RTC, every executable step of the horizon).
         lower, upper: (J,) joint limits, radians; the leftover's joints are clipped to them.
 
     Returns None when ``leftover`` is None, d is 0, or every row is padding: the sampling is
@@ -164,8 +164,8 @@ def prefix_from_leftover(
     delay = int(inference_delay)
     if not 0 <= delay <= chunk_length:
         raise ValueError(
-            f"inference_delay must be in [0, {chunk_length}] (n_action_steps, the actions one chunk holds), "
-            f"got {delay}; a longer latency needs a larger n_action_steps or a faster policy"
+            f"inference_delay must be in [0, {chunk_length}] (the actions one chunk holds: the horizon from "
+            f"the current step on), got {delay}; a longer latency needs a longer horizon or a faster policy"
         )
     if leftover is None:
         return None
