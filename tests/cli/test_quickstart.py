@@ -106,10 +106,24 @@ def test_the_put_cube_recipe_trains_in_a_box_around_the_task_and_the_config_read
     from lerobot_kadp.experiments.recipes import RECIPES
 
     flags = RECIPES["PutCubeInCabinet-v0"].policy_flags()
-    assert flags == ["--policy.workspace_low=[0.2,-0.35,-0.1]", "--policy.workspace_high=[0.9,0.35,0.6]"]
-    assert RECIPES["PushButtonElbow-v0"].policy_flags() == []  # the arm's whole reach
+    assert flags == ["--policy.num_inference_steps=10",  # its published row's sampling, not re-measured at 3
+                     "--policy.workspace_low=[0.2,-0.35,-0.1]", "--policy.workspace_high=[0.9,0.35,0.6]"]
+    assert RECIPES["PushButtonElbow-v0"].policy_flags() == []  # the arm's whole reach, the preset's DDIM steps
     config = draccus.parse(KADPConfig, args=[flag.replace("--policy.", "--") for flag in flags])
     assert config.workspace_low == (0.2, -0.35, -0.1) and config.workspace_high == (0.9, 0.35, 0.6)
+    assert config.num_inference_steps == 10 and KADPConfig().num_inference_steps == 3  # the cpu preset's
+
+
+def test_a_recipe_setting_the_user_gives_is_the_users():
+    from lerobot_kadp.cli.quickstart import _parser, _policy_flags, _settle_arguments
+
+    args = _settle_arguments(_parser(), ["--task", "PutCubeInCabinet-v0",
+                                         "--policy-arg=--policy.num_inference_steps=5"])
+    flags = _policy_flags(args, "PutCubeInCabinet-v0")
+    assert "--policy.num_inference_steps=10" not in flags and "--policy.workspace_low=[0.2,-0.35,-0.1]" in flags
+    args = _settle_arguments(_parser(), ["--task", "PutCubeInCabinet-v0", "--policy-arg=--policy.workspace_low=[0,0,0]"])
+    flags = _policy_flags(args, "PutCubeInCabinet-v0")
+    assert flags == ["--policy.num_inference_steps=10"]  # the user's box replaces the recipe's, both corners
 
 
 def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to_training():

@@ -233,9 +233,11 @@ def _policy_flags(args, task: str) -> list[str]:
     robot = task_robot(task)  # the policy's arm follows the task's, as the dataset does (Panda: the default)
     if robot != "panda" and not any(f.startswith("--policy.robot") for f in args.policy_arg):
         flags.append(f"--policy.robot={robot}")
-    if not any(f.startswith("--policy.workspace") for f in args.policy_arg):
-        flags += args.recipe.policy_flags()
-    return flags
+    # The recipe's settings, but for those the user set.
+    user_set = {flag.split("=", 1)[0] for flag in args.policy_arg}
+    if any(name.startswith("--policy.workspace") for name in user_set):
+        user_set |= {"--policy.workspace_low", "--policy.workspace_high"}
+    return flags + [flag for flag in args.recipe.policy_flags() if flag.split("=", 1)[0] not in user_set]
 
 
 def _env_flags(args, task: str) -> list[str]:

@@ -30,6 +30,9 @@ class TaskRecipe:
             and the nodes alike (None: the arm's whole reach). A box around the task makes a
             centimetre a larger part of the loss: PutCubeInCabinet's grasp lands 2.8 mm from
             the cube's centre instead of 8-13 mm (``put_cube_in_cabinet_diagnosis.md``, 9).
+        inference_steps: DDIM steps per chunk the policy is trained to sample with (None: the
+            preset's). The tasks whose published rows were measured at 10 steps and not
+            re-measured at the ``cpu`` preset's 3 keep 10, so that the recipe reproduces its row.
     """
 
     episodes: int = 20
@@ -41,29 +44,36 @@ class TaskRecipe:
     placement: str | None = None
     object_point_share: float | None = None
     workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    inference_steps: int | None = None
 
     def policy_flags(self) -> list[str]:
         """lerobot-train / lerobot-eval policy flags the recipe sets beyond the defaults."""
+        flags = [] if self.inference_steps is None else [f"--policy.num_inference_steps={self.inference_steps}"]
         if self.workspace is None:
-            return []
+            return flags
         low, high = (",".join(f"{v:g}" for v in corner) for corner in self.workspace)
-        return [f"--policy.workspace_low=[{low}]", f"--policy.workspace_high=[{high}]"]
+        return [*flags, f"--policy.workspace_low=[{low}]", f"--policy.workspace_high=[{high}]"]
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
+PUBLISHED_INFERENCE_STEPS = 10
+"""DDIM steps the published rows of the tasks not re-measured at the ``cpu`` preset's 3 were made with."""
+
 RECIPES: dict[str, TaskRecipe] = {
     "PickCube-v0": TaskRecipe(eval_episodes=20),
-    "PickCube5-v0": TaskRecipe(episodes=5, placement="demo5", eval_episodes=25),
-    "PickCube13-v0": TaskRecipe(episodes=13, placement="demo13", eval_episodes=25),
+    "PickCube5-v0": TaskRecipe(episodes=5, placement="demo5", eval_episodes=25, inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "PickCube13-v0": TaskRecipe(episodes=13, placement="demo13", eval_episodes=25,
+                                inference_steps=PUBLISHED_INFERENCE_STEPS),
     "PushButtonElbow-v0": TaskRecipe(),
-    "OpenDoor-v0": TaskRecipe(),
-    "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6))),
-    "KitchenMicrowave-v0": TaskRecipe(),
-    "KitchenHingeCabinet-v0": TaskRecipe(),
-    "KitchenSlideCabinet-v0": TaskRecipe(),
-    "SO101PickCube-v0": TaskRecipe(eval_episodes=20),
+    "OpenDoor-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6)),
+                                      inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
+    "SO101PickCube-v0": TaskRecipe(eval_episodes=20, inference_steps=PUBLISHED_INFERENCE_STEPS),
 }
 """Recipe per experiment task. ``PickCube5-v0`` / ``PickCube13-v0`` are PickCube-v0 under the
 paper's 5- and 13-demonstration protocols (see :func:`env_task`)."""

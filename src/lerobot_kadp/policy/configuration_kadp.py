@@ -59,6 +59,11 @@ PRESETS: dict[str, tuple[tuple[int, ...], int, tuple[int, ...], int]] = {
     "paper": ((64, 128, 256), 128, (256, 512, 1024), 0),
 }
 
+PRESET_INFERENCE_STEPS: dict[str, int] = {"cpu": 3, "paper": 10}
+"""DDIM steps per chunk per preset when ``num_inference_steps`` is unset. The ``cpu`` preset's 3
+held success on PushButtonElbow-v0 and PickCube-v0 at 10, 5 and 3 steps alike (docs/results/latency.md)
+for a third of the denoising; the ``paper`` preset keeps the paper's 10."""
+
 
 def _default_normalization() -> dict[str, NormalizationMode]:
     """Camera frames by the dataset's per-channel mean and std; everything else unchanged.
@@ -179,7 +184,9 @@ class KADPConfig(PreTrainedConfig):
             loss. Off by default: LeRobot pads by repeating the episode's last frame,
             which is a valid "hold still" target.
         num_train_timesteps / num_inference_steps / beta_schedule: DDPM training and DDIM
-            sampling schedules; prediction is always the clean sample (DP3, Eq. 8).
+            sampling schedules; prediction is always the clean sample (DP3, Eq. 8). Unset,
+            ``num_inference_steps`` is the preset's (:data:`PRESET_INFERENCE_STEPS`: 3 for
+            ``cpu``, 10 for ``paper``); evaluation may change it (``--policy.num_inference_steps``).
 
     Observation (point cloud and / or RGB cameras; the nodes, the IK and the safety rule
     are the same whatever the policy sees):
@@ -261,7 +268,7 @@ class KADPConfig(PreTrainedConfig):
     trained_robot_type: str | None = None
 
     num_train_timesteps: int = 100
-    num_inference_steps: int = 10
+    num_inference_steps: int | None = None
     beta_schedule: str = "squaredcos_cap_v2"
     prediction_type: str = "sample"
     do_mask_loss_for_padding: bool = False
@@ -357,7 +364,7 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"KADP predicts the clean sample (DP3); prediction_type must be 'sample', got {self.prediction_type!r}")
 
     def _settle_networks(self) -> None:
-        """The preset's widths where unset, then the U-Net's fit to the horizon and the workspace box."""
+        """The preset's widths (and DDIM steps) where unset, then the U-Net's fit to the horizon and the workspace box."""
         if self.preset not in PRESETS:
             raise SettingError(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         encoder_dims, encoder_out_dim, down_dims, encoder_points = PRESETS[self.preset]
@@ -365,6 +372,8 @@ class KADPConfig(PreTrainedConfig):
         self.encoder_out_dim = int(self.encoder_out_dim or encoder_out_dim)
         self.down_dims = tuple(self.down_dims or down_dims)
         self.encoder_points = int(encoder_points if self.encoder_points is None else self.encoder_points)
+        if self.num_inference_steps is None:
+            self.num_inference_steps = PRESET_INFERENCE_STEPS[self.preset]
         if self.encoder_points < 0:
             raise SettingError(f"encoder_points must be >= 0 (0: every point), got {self.encoder_points}")
         downsampling = 2 ** (len(self.down_dims) - 1)
