@@ -3,7 +3,7 @@
 The paper's claim that KADP costs about what a plain diffusion policy costs only means
 something when both run in the same process, on the same inputs, under the same machine
 noise. So every variant here is built with the same diffusion settings (horizon 8, 2
-observation steps, 4 executed actions, 100 training / 10 DDIM steps) and the same U-Net
+observation steps, 4 executed actions, 100 training steps, the preset's DDIM steps) and the same U-Net
 widths (those of the KADP config's preset), and is timed on the SAME batches, built from
 real observations of a scripted expert (or read from a recorded dataset), with the timed
 calls of all variants interleaved round by round (the order rotates every round).
@@ -204,7 +204,8 @@ def run_policy_benchmark(
     built = [build_kadp(name, KADP_VARIANTS[name], num_points, train, obs, seed)
              for name in variants if name in KADP_VARIANTS]
     if kadp_checkpoint is not None:
-        built.append(load_trained_kadp(kadp_checkpoint, train, obs))
+        # The same diffusion settings as every other variant, its sampling steps included.
+        built.append(load_trained_kadp(kadp_checkpoint, train, obs, shared.num_inference_steps))
     if REFERENCE in variants:
         convert = ReferenceInputs(episodes, env_state_points)
         built.append(build_reference(env_state_points, train, obs, seed, convert))

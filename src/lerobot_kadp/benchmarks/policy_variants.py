@@ -151,11 +151,14 @@ def kadp_preprocessing(config) -> Callable[[dict[str, Tensor]], dict[str, Tensor
     return preprocess
 
 
-def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> BenchedPolicy:
+def load_trained_kadp(
+    checkpoint: str, train: list[dict], obs: list[dict], num_inference_steps: int | None = None
+) -> BenchedPolicy:
     """A saved KADP policy (a ``pretrained_model`` folder), timed like the other variants.
 
     Its training steps use its own optimizer preset; its chunks are timed with the
-    checkpoint's weights, restored after the timed training steps have changed them.
+    checkpoint's weights, restored after the timed training steps have changed them, and
+    ``num_inference_steps`` DDIM steps (None: the checkpoint's own).
     """
     import copy
 
@@ -164,7 +167,12 @@ def load_trained_kadp(checkpoint: str, train: list[dict], obs: list[dict]) -> Be
     missing = missing_checkpoint_files(checkpoint)
     if missing:
         raise ValueError(f"{checkpoint} must be a saved KADP policy folder; missing {missing}")
-    policy = KADPPolicy.from_pretrained(checkpoint)
+    from lerobot_kadp.policy.configuration_kadp import KADPConfig
+
+    config = KADPConfig.from_pretrained(checkpoint)
+    if num_inference_steps is not None:
+        config.num_inference_steps = num_inference_steps
+    policy = KADPPolicy.from_pretrained(checkpoint, config=config)
     policy.config.device = "cpu"
     policy.to("cpu")
     state = copy.deepcopy(policy.state_dict())
