@@ -69,7 +69,9 @@ def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     done = run(*args, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     result = json.loads((out / "results" / "PickCube5-v0__dp3_joint__seed4.json").read_text())
-    assert result["variant"] == "DP3-Joint" and result["policy_args"] == ["--policy.action_space=joint"]
+    assert result["variant"] == "DP3-Joint"
+    # The 5-demo protocol's row was measured at 10 DDIM steps: its recipe keeps them.
+    assert result["policy_args"] == ["--policy.num_inference_steps=10", "--policy.action_space=joint"]
     assert result["train_seed"] == 4 and result["steps"] == 2 and result["episodes"] == 1
     assert len(result["episode_successes"]) == 1 and result["eval_seeds"] == [1000, 1000]
     assert result["wall_minutes"] > 0 and result["training_samples_per_s"] > 0
