@@ -31,20 +31,11 @@ PARTS: tuple[str, ...] = ("observation_encoder", "denoiser", "forward_process", 
 
 
 def _inputs(variant: BenchedPolicy, index: int) -> tuple:
-    """(clouds, states, images, joints, targets) of training batch ``index``, as ``forward`` builds them."""
-    from lerobot.utils.constants import ACTION
-
-    from lerobot_kadp.policy.feature_conversion import ACTION_FEATURES_KEY
-
-    policy = variant.policy
-    batch = variant.train_batches[index % len(variant.train_batches)]
-    clouds, states, _ = policy._observation_inputs(batch)
-    actions = batch[ACTION]
-    targets = batch.get(ACTION_FEATURES_KEY)
-    if targets is None:
-        targets = policy.features.action_features(actions)
-    joints = actions[..., : policy.robot.num_joints].float()
-    return clouds, states, policy._image_inputs(batch), joints, targets.float()
+    """(clouds, states, images, joints, targets) of training batch ``index``, as ``forward`` reads them."""
+    clouds, states, joints, targets, _, images = variant.policy.loss_inputs(
+        variant.train_batches[index % len(variant.train_batches)]
+    )
+    return clouds, states, images, joints, targets
 
 
 def part_functions(variant: BenchedPolicy) -> dict[str, Callable[[int], None]]:

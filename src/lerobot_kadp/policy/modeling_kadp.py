@@ -303,6 +303,21 @@ class KADPPolicy(PreTrainedPolicy):
         ``reduction="none"`` returns one loss per sample (LeRobot's sample weighting).
         Padded action steps (``action_is_pad``) count unless ``do_mask_loss_for_padding``.
         """
+        clouds, states, joints, targets, keep, images = self.loss_inputs(batch)
+        per_sample, report = self.model.compute_loss(clouds, states, joints, targets, keep, images=images)
+        if reduction == "none":
+            return per_sample, report
+        return per_sample.mean(), report
+
+    # ------------------------------------------------------------------ batches
+    def loss_inputs(self, batch: dict[str, Tensor]) -> tuple:
+        """What :meth:`forward` hands ``KADPModel.compute_loss`` for a dataset batch: clouds
+        (B, T_o, P, 3) or None, state features (B, T_o, S), action joints (B, H, J) radians,
+        action features (B, H, D + 1), the steps that count (B, H) or None, the camera frames.
+
+        Raises:
+            ValueError: no ``action``, or one of the wrong shape.
+        """
         if ACTION not in batch:
             raise ValueError(f"KADPPolicy.forward needs '{ACTION}' (B, horizon, {self.robot.num_joints + 1})")
         clouds, states, _ = self._observation_inputs(batch)
@@ -317,14 +332,8 @@ class KADPPolicy(PreTrainedPolicy):
         if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
             keep = ~batch["action_is_pad"].bool()
         joints = actions[..., : self.robot.num_joints].float()
-        per_sample, report = self.model.compute_loss(
-            clouds, states, joints, targets.float(), keep, images=self._image_inputs(batch)
-        )
-        if reduction == "none":
-            return per_sample, report
-        return per_sample.mean(), report
+        return clouds, states, joints, targets.float(), keep, self._image_inputs(batch)
 
-    # ------------------------------------------------------------------ batches
     @staticmethod
     def _require(batch: dict[str, Tensor], keys: tuple[str, ...]) -> None:
         for key in keys:
