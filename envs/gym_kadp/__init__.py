@@ -21,11 +21,13 @@ TASKS: dict[str, tuple[str, int]] = {
     "KitchenHingeCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenHingeCabinetEnv", 200),
     "KitchenSlideCabinet-v0": ("gym_kadp.tasks.kitchen:KitchenSlideCabinetEnv", 200),
     "SO101PickCube-v0": ("gym_kadp.tasks.so101_pick_cube:SO101PickCubeEnv", 80),
+    "SO101PushButtonElbow-v0": ("gym_kadp.tasks.so101_push_button_elbow:SO101PushButtonElbowEnv", 60),
 }
 """Task name -> (entry point, step limit at 10 Hz)."""
 
 TASK_ROBOTS: dict[str, str] = {
     "SO101PickCube-v0": "so101",
+    "SO101PushButtonElbow-v0": "so101",
     "KitchenMicrowave-v0": "panda_kitchen",
     "KitchenHingeCabinet-v0": "panda_kitchen",
     "KitchenSlideCabinet-v0": "panda_kitchen",

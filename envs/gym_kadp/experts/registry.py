@@ -16,6 +16,7 @@ EXPERTS: dict[str, str] = {
     "KitchenHingeCabinet-v0": "gym_kadp.experts.kitchen:KitchenHingeCabinetExpert",
     "KitchenSlideCabinet-v0": "gym_kadp.experts.kitchen:KitchenSlideCabinetExpert",
     "SO101PickCube-v0": "gym_kadp.experts.so101_pick_cube:SO101PickCubeExpert",
+    "SO101PushButtonElbow-v0": "gym_kadp.experts.so101_push_button_elbow:SO101PushButtonElbowExpert",
 }
 
 
