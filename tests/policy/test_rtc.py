@@ -83,9 +83,9 @@ def test_the_default_arguments_give_todays_chunk_bit_for_bit(policy):
     assert today.shape[1] == policy.config.n_action_steps
     # LeRobot's RTC engine always passes both arguments: the chunk then runs to the horizon's
     # end, and its first n_action_steps rows are today's, bit for bit, when there is nothing
-    # to follow: no leftover, or a leftover of LeRobot's zero padding only.
+    # to follow: no leftover, no delay, or a leftover of LeRobot's zero padding only.
     length = policy.config.horizon - policy.config.n_obs_steps + 1
-    for delay, previous in ((0, None), (2, None), (2, torch.zeros(10, 8))):
+    for delay, previous in ((0, None), (0, leftover(policy)), (2, torch.zeros(10, 8))):
         real_time = chunk(policy, inference_delay=delay, prev_chunk_left_over=previous)
         assert real_time.shape[1] == length == policy.rtc_chunk_length
         assert torch.equal(real_time[:, : today.shape[1]], today)
@@ -103,19 +103,6 @@ def test_the_first_delay_actions_follow_the_leftover(policy, delay):
     assert new.shape[1] == policy.rtc_chunk_length
     assert_safe(policy, new, reference=previous[:, 0, :7])
     assert_safe(policy, today, reference=current_joints(policy))
-
-
-def test_at_delay_zero_the_first_steps_are_pulled_towards_the_leftover_not_held(policy):
-    previous = leftover(policy)
-    today = chunk(policy, inference_delay=0, prev_chunk_left_over=None)
-    pulled = chunk(policy, inference_delay=0, prev_chunk_left_over=previous)
-    assert not torch.equal(pulled, today)
-    # The first step's gripper channel lands two thirds of the way to the leftover's +1 / -1
-    # from wherever the network put it inside [-1, 1]: on the leftover's side of 0.
-    assert torch.equal(pulled[:, 0, 7], previous[:, 0, 7])
-    assert not torch.equal(today[:, 0, 7], previous[:, 0, 7])  # which the network alone does not draw
-    # Nothing is held, so the rate limit still chains from the robot's joints.
-    assert_safe(policy, pulled, reference=current_joints(policy))
 
 
 def test_a_padded_or_short_leftover_holds_its_last_real_row(policy):
@@ -136,13 +123,6 @@ def test_the_release_ramp_hands_over_to_the_new_plan_over_delay_more_steps():
     torch.testing.assert_close(release_weights(2, 4, 1, 8), torch.tensor([0, 1, 1, 2 / 3, 1 / 3, 0, 0, 0]))
     # The leftover ends first: the ramp stops with it.
     torch.testing.assert_close(release_weights(2, 3, 1, 8), torch.tensor([0, 1, 1, 2 / 3, 0, 0, 0, 0]))
-    # Delay 0 holds nothing; its ramp is ZERO_DELAY_RELEASE_STEPS (2) long.
-    torch.testing.assert_close(release_weights(0, 4, 1, 8), torch.tensor([0, 2 / 3, 1 / 3, 0, 0, 0, 0, 0]))
-    zero = prefix_from_leftover(
-        torch.ones(4, 8), 0, batch_size=1, horizon=8, first_executed=1, chunk_length=4,
-        lower=-torch.ones(7), upper=torch.ones(7),
-    )
-    assert zero is not None and len(zero.held) == 0
     prefix = prefix_from_leftover(
         torch.ones(4, 8), 2, batch_size=1, horizon=8, first_executed=1, chunk_length=4,
         lower=-torch.ones(7), upper=torch.ones(7),

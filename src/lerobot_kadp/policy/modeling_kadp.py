@@ -247,9 +247,7 @@ class KADPPolicy(PreTrainedPolicy):
         released towards the new plan. The rate limit then chains from the leftover's
         first row instead of the observed joints, so that the actions LeRobot executes
         (from row ``inference_delay`` on) continue the leftover rows the robot executed
-        meanwhile. At ``inference_delay=0`` nothing is held: the first steps are only pulled
-        towards the leftover, and the rate limit chains from the observed joints. With the
-        defaults (None, None), or no leftover, the chunk is exactly the one without RTC.
+        meanwhile. With the defaults (None, None) the chunk is exactly the one without RTC.
 
         Raises:
             DeploymentMismatchError: (a ``ValueError``) an observation unlike the trained ones:
@@ -283,10 +281,9 @@ class KADPPolicy(PreTrainedPolicy):
         command_error_m, prediction_error_m = chunk.command_ik_error, chunk.prediction_ik_error
         start = self.config.n_obs_steps - 1
         executed = slice(start, start + length)
-        # The rate limit's chain starts at the robot's joints, or under RTC with held steps at
-        # the leftover's first row: the command due next, already limited from the ones before it.
-        held = prefix is not None and len(prefix.held) > 0
-        reference = prefix.joints[:, start] if held else torch.as_tensor(current, dtype=torch.float32)
+        # The rate limit's chain starts at the robot's joints, or under RTC at the leftover's
+        # first row: the command due next, already limited from the ones before it.
+        reference = torch.as_tensor(current, dtype=torch.float32) if prefix is None else prefix.joints[:, start]
         arm = safe_joint_chunk(
             arm[:, executed].float(), self._lower, self._upper, self._max_step, reference=reference,
         )

@@ -26,14 +26,9 @@ leftover, up to the IK that turns them back into joints (warm-started at the lef
 own joints, so it returns them within its tolerance). Every kinematic constraint and IK
 of the action space still applies, and the policy's safety rule still shapes the result.
 
-At d = 0 nothing is held (the robot waits for the new chunk), but a policy asked for a
-chunk at every step would otherwise switch between the plans its fresh noise draws: the
-first :data:`ZERO_DELAY_RELEASE_STEPS` steps are then only pulled towards the leftover, on
-the same kind of ramp.
-
 A zero row cannot be a Panda command (joint 4's range excludes 0) and is LeRobot's
 padding: the robot ran out of commands and held its last one, so the leftover's last
-real row is held over the remaining delay. No leftover, or an all-padding one, leaves the
+real row is held over the remaining delay. An all-padding leftover, or d = 0, leaves the
 sampling exactly as without RTC.
 """
 
@@ -100,13 +95,10 @@ class ChunkPrefix:
         The steps before the held ones are chained from ``current_joints`` (B, J), as
         without RTC; the held steps each start from their own leftover configuration, so
         a target that is the leftover's own gives its joints back (no drift along the
-        arm's self-motion); the steps after are chained from the last held answer. With
-        no held step (d = 0) the whole chunk is chained from ``current_joints``, as without RTC.
+        arm's self-motion); the steps after are chained from the last held answer.
         Returns joints (B, H, J) and residuals (B, H), metres.
         """
         first, stop = self.held.start, self.held.stop
-        if first == stop:
-            return solve(slice(0, self.horizon), np.asarray(current_joints, dtype=np.float64), True)
         warm_held = self.joints[:, first:stop].detach().cpu().double().numpy()
         parts: list[tuple[np.ndarray, np.ndarray]] = []
         if first > 0:
@@ -124,22 +116,13 @@ def _real_rows(leftover: Tensor) -> int:
     return 0 if rows.numel() == 0 else int(rows[-1]) + 1
 
 
-ZERO_DELAY_RELEASE_STEPS = 2
-"""Length of the release ramp at d = 0, where no step is held: the new chunk's first two
-steps are pulled towards the leftover by 2/3 and 1/3 (the ramp a delay of 2 ends with).
-Without it a policy re-planning at every step from fresh noise switched between plans:
-PickCube-v0 fell to 75% at d = 0 against 100% at d = 1-3 (``docs/results/rtc.md``)."""
-
-
 def release_weights(delay: int, covered: int, first: int, horizon: int) -> Tensor:
-    """(H,) weights: 1 on the ``delay`` held steps from horizon step ``first``, then a ramp of
-    ``r = delay`` steps (``r =`` :data:`ZERO_DELAY_RELEASE_STEPS` when ``delay`` is 0) falling as
-    ``(delay + r - i) / (r + 1)`` for leftover rows ``i`` in ``[delay, delay + r)`` that the
+    """(H,) weights: 1 on the ``delay`` held steps from horizon step ``first``, then
+    ``(2 delay - i) / (delay + 1)`` for leftover rows ``i`` in ``[delay, 2 delay)`` that the
     leftover covers (``i < covered``), 0 elsewhere."""
-    ramp = delay if delay > 0 else ZERO_DELAY_RELEASE_STEPS
     weight = torch.zeros(horizon, dtype=torch.float32)
-    for row in range(min(delay + ramp, covered, horizon - first)):
-        weight[first + row] = 1.0 if row < delay else (delay + ramp - row) / (ramp + 1)
+    for row in range(min(2 * delay, covered, horizon - first)):
+        weight[first + row] = 1.0 if row < delay else (2 * delay - row) / (delay + 1)
     return weight
 
 
@@ -168,9 +151,8 @@ def prefix_from_leftover(
         chunk_length: the actions the chunk returns (under RTC, every executable step of the horizon).
         lower, upper: (J,) joint limits, radians; the leftover's joints are clipped to them.
 
-    Returns None when ``leftover`` is None or every row is padding: the sampling is then
-    exactly the one without RTC. At d = 0 the prefix holds no step (``held`` is empty) and
-    only its ramp pulls.
+    Returns None when ``leftover`` is None, d is 0, or every row is padding: the sampling is
+    then exactly the one without RTC.
 
     Raises:
         TypeError: d is not an integer, or ``leftover`` not a tensor.
@@ -199,6 +181,8 @@ def prefix_from_leftover(
         raise ValueError(f"prev_chunk_left_over must have shape {expected}, got {tuple(leftover.shape)}")
     if not bool(torch.isfinite(rows).all()):
         raise ValueError(f"prev_chunk_left_over {expected} must be finite; got NaN or inf")
+    if delay == 0:
+        return None
     covered = min(_real_rows(rows), horizon - first_executed)
     if covered == 0:
         return None
