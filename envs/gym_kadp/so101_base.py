@@ -15,6 +15,9 @@ adds what differs:
 - Cameras sized to the SO-101's 30 cm reach.
 - The model's visual meshes share geom group 2 with gym_kadp's task objects; they are
   moved to the robot's visual group so that point clouds hold no robot unless asked.
+- The jaw's servo pushes with the torque LeRobot's follower leaves it
+  (:data:`GRIPPER_HOLDING_TORQUE`), not the servo's full 3.35 N m: at full torque the jaw
+  swung shut hard enough to knock the cube away whenever the pads were 5 mm off it.
 - Grasping goes through the jaw pads: the model's collision meshes are convex hulls of
   whole links (the fixed jaw's hull covers the wrist), so task objects collide only with
   the two pad boxes (collision bit 2, as the model ships them) and the table.
@@ -46,6 +49,14 @@ SO101_CAMERAS: tuple[CameraSpec, ...] = (
 PAD_CONTACT_BIT = 2
 """Collision bit of the jaw pads in the shipped model (and of objects meant to be grasped)."""
 
+GRIPPER_HOLDING_TORQUE = 0.84
+"""N m: the jaw actuator's force range. LeRobot's ``so_follower`` limits the gripper's
+STS3215 to 50% of its 3.35 N m, and to 25% once the servo is overloaded, as it is while it
+squeezes an object; 25% is what holds a grasp. With the shipped model's full torque the
+SO101PickCube-v0 expert's grasp failed on 9 or 10 of 10 seeds when it aimed 5 mm to the side
+of the cube or 8 mm off along the closing direction; at this torque it succeeds on all of them
+(``docs/results/so101.md``)."""
+
 _JAW_RANGE = (-0.17453297762778586, 1.7453291995659765)
 """The jaw joint's range in the shipped model (rad): closed to fully open."""
 
@@ -73,6 +84,7 @@ class SO101TaskEnv(PandaTaskEnv):
         for geom in spec.geoms:
             if geom.group == TASK_GROUP:  # the shipped model's visual meshes
                 geom.group = ROBOT_VISUAL_GROUP
+        spec.actuator("gripper").forcerange = [-GRIPPER_HOLDING_TORQUE, GRIPPER_HOLDING_TORQUE]
         table = spec.geom("table")
         table.contype = table.conaffinity = 1 | PAD_CONTACT_BIT
         self._build_objects(spec)

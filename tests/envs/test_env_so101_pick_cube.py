@@ -10,7 +10,9 @@ import gym_kadp  # noqa: F401  (registers the tasks)
 from gym_kadp.experts.base import run_episode
 from gym_kadp.experts.registry import make_expert
 from gym_kadp.scene import ROBOT_VISUAL_GROUP, TASK_GROUP
+from gym_kadp.so101_base import GRIPPER_HOLDING_TORQUE
 from gym_kadp.tasks.so101_pick_cube import CUBE_HALF_SIZE
+from lerobot_kadp.diagnostics.grasp_tolerance import aim_off
 from lerobot_kadp.envs.configs import KADPEnvConfig
 from lerobot_kadp.kinematics import load_robot
 
@@ -73,6 +75,21 @@ def test_the_expert_picks_the_cube_in_at_least_19_of_20_seeds(env):
         assert actions.shape[1] == 6 and set(np.unique(actions[:, 5])) <= {0.0, 100.0}
         assert np.all(actions >= env.action_space.low) and np.all(actions <= env.action_space.high)
     assert sum(outcomes) >= 19, outcomes
+
+
+def test_the_grasp_holds_when_it_lands_millimetres_off_as_a_learned_one_does(env):
+    """At the follower's holding torque the jaw squeezes the cube instead of knocking it away:
+    the expert aiming 5 mm to the side or 8 mm off along the closing direction still lifts it
+    (at the servo's full torque it failed on 9-10 of 10 seeds), while 16 mm short of the cube
+    the moving jaw never reaches it."""
+    task = env.unwrapped
+    assert task.model.actuator_forcerange[task.finger_actuators][0].tolist() == [
+        -GRIPPER_HOLDING_TORQUE, GRIPPER_HOLDING_TORQUE]
+    expert = make_expert(TASK)
+    for offset_mm, lifts in (((0, 5), True), ((0, -5), True), ((8, 0), True), ((-8, 0), True), ((16, 0), False)):
+        aim_off(expert, np.array([*offset_mm, 0.0]) / 1000)
+        outcomes = [run_episode(env, expert, seed=seed).success for seed in (1000, 1001)]
+        assert outcomes == [lifts, lifts], (offset_mm, outcomes)
 
 
 def test_the_lerobot_env_config_reads_the_tasks_robot():

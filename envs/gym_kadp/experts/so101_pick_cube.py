@@ -39,6 +39,8 @@ def down_rotation(closing: np.ndarray) -> np.ndarray:
 
 
 class SO101PickCubeExpert(ScriptedExpert):
+    revision = 2  # 2: recorded with the jaw at the follower's holding torque (gym_kadp.so101_base)
+
     def __init__(self, planner: ArmPlanner | None = None) -> None:
         super().__init__(planner or ArmPlanner("so101", end_effector_site=SITE))
 
