@@ -49,6 +49,9 @@ SO101_CAMERAS: tuple[CameraSpec, ...] = (
 PAD_CONTACT_BIT = 2
 """Collision bit of the jaw pads in the shipped model (and of objects meant to be grasped)."""
 
+SERVO_MAX_TORQUE = 3.35
+"""N m: the STS3215's torque, the force range of every actuator in the shipped model."""
+
 GRIPPER_HOLDING_TORQUE = 0.84
 """N m: the jaw actuator's force range. LeRobot's ``so_follower`` limits the gripper's
 STS3215 to 50% of its 3.35 N m, and to 25% once the servo is overloaded, as it is while it
@@ -70,7 +73,11 @@ class SO101TaskEnv(PandaTaskEnv):
     gripper_open_target = _JAW_RANGE[1]
     gripper_closed_target = _JAW_RANGE[0]
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, jaw_torque: float = GRIPPER_HOLDING_TORQUE, **kwargs: Any) -> None:
+        """``jaw_torque``: the jaw actuator's force range, N m (the servo's full 3.35 to see what it did before)."""
+        if not 0 < jaw_torque <= SERVO_MAX_TORQUE:
+            raise ValueError(f"jaw_torque must be in (0, {SERVO_MAX_TORQUE}] N m (the STS3215's), got {jaw_torque}")
+        self.jaw_torque = float(jaw_torque)
         kwargs.setdefault("cameras", SO101_CAMERAS)
         super().__init__(**kwargs)
         self.convention = self.robot_description.convention
@@ -84,7 +91,7 @@ class SO101TaskEnv(PandaTaskEnv):
         for geom in spec.geoms:
             if geom.group == TASK_GROUP:  # the shipped model's visual meshes
                 geom.group = ROBOT_VISUAL_GROUP
-        spec.actuator("gripper").forcerange = [-GRIPPER_HOLDING_TORQUE, GRIPPER_HOLDING_TORQUE]
+        spec.actuator("gripper").forcerange = [-self.jaw_torque, self.jaw_torque]
         table = spec.geom("table")
         table.contype = table.conaffinity = 1 | PAD_CONTACT_BIT
         self._build_objects(spec)

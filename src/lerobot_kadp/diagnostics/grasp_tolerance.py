@@ -67,15 +67,15 @@ def aim_off(expert: Any, shift: np.ndarray) -> None:
     expert.plan = lambda env: plan(expert, ShiftedCube(env, shift))
 
 
-def tolerance(task: str, seeds: range, offsets: list[tuple[float, float]]) -> list[dict]:
-    """Successes of the task's expert per (dx, dy) offset over ``seeds``."""
+def tolerance(task: str, seeds: range, offsets: list[tuple[float, float]], **env_kwargs: Any) -> list[dict]:
+    """Successes of the task's expert per (dx, dy) offset over ``seeds`` (``env_kwargs``: the task's options)."""
     import gymnasium as gym
 
     import gym_kadp  # noqa: F401  (registers the tasks)
     from gym_kadp.experts.base import run_episode
     from gym_kadp.experts.registry import make_expert
 
-    env = gym.make(f"gym_kadp/{task}")
+    env = gym.make(f"gym_kadp/{task}", **env_kwargs)
     if not hasattr(env.unwrapped, "cube_position"):
         env.close()
         raise ValueError(f"{task} has no cube: grasp-tolerance shifts the cube an expert plans for")
@@ -97,6 +97,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", default="SO101PickCube-v0")
     parser.add_argument("--seeds", default="1000-1019", help="first-last (default: 1000-1019)")
     parser.add_argument("--offsets", nargs="+", default=list(DEFAULT_OFFSETS), help="dx,dy in mm (repeatable)")
+    parser.add_argument("--jaw-torque", type=float, default=None,
+                        help="SO-101 tasks: the jaw's torque, N m (default: the task's)")
     parser.add_argument("--output", type=Path, default=None, help="also write the rows as JSON here")
     args = parser.parse_args(argv)
     try:
@@ -104,7 +106,8 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as error:
         parser.error(str(error))
     try:
-        rows = tolerance(args.task, seeds, offsets)
+        env_kwargs = {} if args.jaw_torque is None else {"jaw_torque": args.jaw_torque}
+        rows = tolerance(args.task, seeds, offsets, **env_kwargs)
     except ValueError as error:  # no expert or no cube: said before any episode runs
         parser.error(str(error))
     if args.output is not None:
@@ -112,4 +115,4 @@ def main(argv: list[str] | None = None) -> None:
 
         args.output.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomically(args.output, json.dumps({"task": args.task, "seeds": [seeds[0], seeds[-1]],
-                                                        "rows": rows}, indent=2))
+                                                        "env_kwargs": env_kwargs, "rows": rows}, indent=2))
