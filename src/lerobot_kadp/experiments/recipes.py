@@ -73,8 +73,8 @@ RECIPES: dict[str, TaskRecipe] = {
     "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
-    "SO101PickCube-v0": TaskRecipe(eval_episodes=20, inference_steps=PUBLISHED_INFERENCE_STEPS),
-    "SO101PushButtonElbow-v0": TaskRecipe(eval_episodes=50),
+    "SO101PickCube-v0": TaskRecipe(),
+    "SO101PushButtonElbow-v0": TaskRecipe(),
 }
 """Recipe per experiment task. ``PickCube5-v0`` / ``PickCube13-v0`` are PickCube-v0 under the
 paper's 5- and 13-demonstration protocols (see :func:`env_task`)."""
