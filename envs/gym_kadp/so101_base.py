@@ -56,8 +56,8 @@ GRIPPER_HOLDING_TORQUE = 0.84
 """N m: the jaw actuator's force range. LeRobot's ``so_follower`` limits the gripper's
 STS3215 to 50% of its 3.35 N m, and to 25% once the servo is overloaded, as it is while it
 squeezes an object; 25% is what holds a grasp. With the shipped model's full torque the
-SO101PickCube-v0 expert's grasp failed on 9 or 10 of 10 seeds when it aimed 5 mm to the side
-of the cube or 8 mm off along the closing direction; at this torque it succeeds on all of them
+SO101PickCube-v0 expert lifted the cube on 0 or 1 of 20 seeds when it aimed 5 mm to the side
+of it or 8 mm off along the closing direction; at this torque on 18 to 20 of 20
 (``docs/results/so101.md``)."""
 
 _JAW_RANGE = (-0.17453297762778586, 1.7453291995659765)

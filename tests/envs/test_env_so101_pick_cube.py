@@ -80,7 +80,7 @@ def test_the_expert_picks_the_cube_in_at_least_19_of_20_seeds(env):
 def test_the_grasp_holds_when_it_lands_millimetres_off_as_a_learned_one_does(env):
     """At the follower's holding torque the jaw squeezes the cube instead of knocking it away:
     the expert aiming 5 mm to the side or 8 mm off along the closing direction still lifts it
-    (at the servo's full torque it failed on 9-10 of 10 seeds), while 16 mm short of the cube
+    (at the servo's full torque it lifted it on 0-1 of 20 seeds), while 16 mm short of the cube
     the moving jaw never reaches it."""
     task = env.unwrapped
     assert task.model.actuator_forcerange[task.finger_actuators][0].tolist() == [
@@ -96,3 +96,10 @@ def test_the_lerobot_env_config_reads_the_tasks_robot():
     so101 = KADPEnvConfig(task=TASK, num_points=64)
     assert so101.features["action"].shape == (6,) and so101.features["agent_pos"].shape == (6,)
     assert KADPEnvConfig(task="PickCube-v0").features["agent_pos"].shape == (8,)
+
+
+def test_a_jaw_torque_beyond_the_servo_is_refused_before_the_scene_is_built():
+    with pytest.raises(ValueError, match=r"jaw_torque must be in \(0, 3.35\] N m.*got 5.0"):
+        gym.make(f"gym_kadp/{TASK}", jaw_torque=5.0)
+    with pytest.raises(ValueError, match=r"got 0"):
+        gym.make(f"gym_kadp/{TASK}", jaw_torque=0)
