@@ -51,6 +51,7 @@ import numpy as np
 
 from gym_kadp.scene import TASK_GROUP
 from gym_kadp.so101_base import PAD_CONTACT_BIT, SO101TaskEnv
+from gym_kadp.tasks.button_stand import ButtonStand, ButtonStandDesign, build_button_stand
 
 RADIUS_RANGE = (0.10, 0.13)
 HEIGHT_RANGE = (0.21, 0.24)
@@ -66,11 +67,12 @@ BUTTON_PRELOAD = 0.5  # newtons against the outer stop, so the button rests firm
 BUTTON_DAMPING = 2.0
 BUTTON_STOP_TIMECONST = 0.005  # stiff end stops
 
-HOUSING_HALF = np.array([0.015, 0.025, 0.025])
-HOUSING_CENTER_X = BUTTON_PROTRUSION + HOUSING_HALF[0]
-POST_RADIUS = 0.008
-FOOT_HALF = np.array([0.035, 0.035, 0.004])
-MAX_FACE_HEIGHT = 0.3  # the post is compiled this long; reset only shortens it
+STAND = ButtonStandDesign(
+    radius=BUTTON_RADIUS, protrusion=BUTTON_PROTRUSION, inset=BUTTON_INSET, travel_max=BUTTON_TRAVEL_MAX,
+    stiffness=BUTTON_STIFFNESS, preload=BUTTON_PRELOAD, damping=BUTTON_DAMPING, stop_timeconst=BUTTON_STOP_TIMECONST,
+    housing_half=(0.015, 0.025, 0.025), post_radius=0.008, foot_half=(0.035, 0.035, 0.004), max_face_height=0.3,
+    button_mass=0.01,
+)
 
 PAN_JOINT = "shoulder_pan"
 ELBOW_BODIES = ("upper_arm", "lower_arm")
@@ -86,11 +88,7 @@ class SO101PushButtonElbowEnv(SO101TaskEnv):
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         model = self.model
-        self._stand = model.body("button_stand").id
-        self._button_qpos = int(model.jnt_qposadr[model.joint("button_slide").id])
-        self._button_geom = model.geom("button").id
-        self._post_geom = model.geom("button_post").id
-        self._foot_geom = model.geom("button_foot").id
+        self.button_stand = ButtonStand(model, self.data, STAND)
         self._elbow_geom = np.isin(model.geom_bodyid, [model.body(name).id for name in ELBOW_BODIES])
         mujoco.mj_forward(model, self.data)
         pan = model.joint(PAN_JOINT).id
@@ -99,37 +97,8 @@ class SO101PushButtonElbowEnv(SO101TaskEnv):
 
     # ------------------------------------------------------------------ scene
     def _build_objects(self, spec: mujoco.MjSpec) -> None:
-        stand = spec.worldbody.add_body(name="button_stand", pos=[0.1, -0.1, 0.2])
-        grey = [0.55, 0.57, 0.6, 1.0]
-        contact = {"group": TASK_GROUP, "contype": STAND_CONTACT_BITS, "conaffinity": STAND_CONTACT_BITS}
-        stand.add_geom(
-            name="button_housing", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(HOUSING_HALF),
-            pos=[HOUSING_CENTER_X, 0.0, 0.0], rgba=grey, **contact,
-        )
-        post_half = (MAX_FACE_HEIGHT - HOUSING_HALF[2]) / 2
-        stand.add_geom(
-            name="button_post", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[POST_RADIUS, post_half, 0.0],
-            pos=[HOUSING_CENTER_X, 0.0, -HOUSING_HALF[2] - post_half], rgba=grey, **contact,
-        )
-        stand.add_geom(
-            name="button_foot", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(FOOT_HALF),
-            pos=[HOUSING_CENTER_X, 0.0, -MAX_FACE_HEIGHT + FOOT_HALF[2]], rgba=grey, **contact,
-        )
-        button = stand.add_body(name="button")
-        button.add_joint(
-            name="button_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1.0, 0.0, 0.0],
-            range=[0.0, BUTTON_TRAVEL_MAX], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            stiffness=BUTTON_STIFFNESS, springref=-BUTTON_PRELOAD / BUTTON_STIFFNESS,
-            damping=BUTTON_DAMPING, armature=0.001, solref_limit=[BUTTON_STOP_TIMECONST, 1.0],
-        )
-        half_length = (BUTTON_PROTRUSION + BUTTON_INSET) / 2
-        button.add_geom(
-            name="button", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[BUTTON_RADIUS, half_length, 0.0],
-            pos=[half_length, 0.0, 0.0], quat=[np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0],
-            rgba=[0.85, 0.12, 0.12, 1.0], mass=0.01, **contact,
-        )
-        # The button slides into its housing: that overlap is the mechanism, not a contact.
-        spec.add_exclude(bodyname1="button_stand", bodyname2="button")
+        build_button_stand(spec, STAND, [0.1, -0.1, 0.2], group=TASK_GROUP, contype=STAND_CONTACT_BITS,
+                           conaffinity=STAND_CONTACT_BITS)
 
     def _randomize(self, rng: np.random.Generator) -> None:
         radius = rng.uniform(*RADIUS_RANGE)
@@ -140,51 +109,28 @@ class SO101PushButtonElbowEnv(SO101TaskEnv):
             self.pan_axis_position[1] + radius * np.sin(azimuth),
             height,
         ])
-        yaw = azimuth - np.pi / 2
-        self.model.body_pos[self._stand] = face
-        self.model.body_quat[self._stand] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-        # Stretch the post from the housing's underside down to the foot on the table.
-        post_half = (face[2] - HOUSING_HALF[2] - 2 * FOOT_HALF[2]) / 2
-        self.model.geom_size[self._post_geom, 1] = post_half
-        self.model.geom_pos[self._post_geom, 2] = -HOUSING_HALF[2] - post_half
-        self.model.geom_pos[self._foot_geom, 2] = -face[2] + FOOT_HALF[2]
-        self.data.qpos[self._button_qpos] = 0.0
+        self.button_stand.place(face, yaw=azimuth - np.pi / 2)
 
     # ------------------------------------------------------------------ task state
     @property
     def button_travel(self) -> float:
         """How far the button is pushed into its housing (m): 0 at rest, positive pressed."""
-        return float(self.data.qpos[self._button_qpos])
+        return self.button_stand.travel
 
     @property
     def button_face_position(self) -> np.ndarray:
         """The rest centre of the button's face (base frame): where a press starts."""
-        return self.data.xpos[self._stand].copy()
+        return self.button_stand.face_position
 
     @property
     def button_axis(self) -> np.ndarray:
         """Unit vector the button moves along when pressed (base frame)."""
-        return self.data.xmat[self._stand].reshape(3, 3)[:, 0].copy()
+        return self.button_stand.axis
 
     @property
     def button_contact_bodies(self) -> tuple[str, ...]:
         """Names of the robot bodies touching the button now, sorted."""
-        names = set()
-        for contact in self.data.contact[: self.data.ncon]:
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if self._button_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == self._button_geom else g1
-            if self.robot_geom[other]:
-                names.add(self.model.body(int(self.model.geom_bodyid[other])).name)
-        return tuple(sorted(names))
-
-    def _elbow_touches_button(self) -> bool:
-        for contact in self.data.contact[: self.data.ncon]:
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if (g1 == self._button_geom and self._elbow_geom[g2]) or (g2 == self._button_geom and self._elbow_geom[g1]):
-                return True
-        return False
+        return self.button_stand.bodies_touching(self.robot_geom)
 
     def _is_success(self) -> bool:
-        return bool(self.button_travel >= PRESS_THRESHOLD and self._elbow_touches_button())
+        return bool(self.button_travel >= PRESS_THRESHOLD and self.button_stand.touched_by(self._elbow_geom))
