@@ -43,11 +43,16 @@ KITCHEN_TASKS = {"KitchenMicrowave-v0": "microhandle_site", "KitchenHingeCabinet
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``1000-1009`` or ``0,3,1002``."""
-    if "-" in text:
-        first, last = (int(part) for part in text.split("-"))
-        return list(range(first, last + 1))
-    return [int(part) for part in text.split(",")]
+    """``1000-1009`` or ``0,3,1002`` -> the seeds; ValueError names the expected forms."""
+    try:
+        if "-" in text:
+            first, last = (int(part) for part in text.split("-"))
+            if last < first:
+                raise ValueError
+            return list(range(first, last + 1))
+        return [int(part) for part in text.split(",")]
+    except ValueError:
+        raise ValueError(f"seeds are 'first-last' (first <= last) or 'a,b,c', e.g. 1000-1019; got {text!r}") from None
 
 
 def load(checkpoint: str, task: str, num_points: int):

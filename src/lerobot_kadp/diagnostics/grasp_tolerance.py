@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -50,36 +51,35 @@ def parse_offset(text: str) -> tuple[float, float]:
     return dx, dy
 
 
-def parse_seeds(text: str) -> range:
-    """``"1000-1019"`` -> range(1000, 1020); ValueError names the expected form."""
-    try:
-        first, last = (int(part) for part in text.split("-"))
-    except ValueError:
-        raise ValueError(f"seeds are 'first-last', e.g. 1000-1019; got {text!r}") from None
-    if last < first:
-        raise ValueError(f"seeds 'first-last' need first <= last; got {text!r}")
-    return range(first, last + 1)
-
-
 def aim_off(expert: Any, shift: np.ndarray) -> None:
     """Make ``expert`` plan every later episode for a cube ``shift`` (3,) metres off its true place."""
     plan = type(expert).plan
     expert.plan = lambda env: plan(expert, ShiftedCube(env, shift))
 
 
-def tolerance(task: str, seeds: range, offsets: list[tuple[float, float]], **env_kwargs: Any) -> list[dict]:
-    """Successes of the task's expert per (dx, dy) offset over ``seeds`` (``env_kwargs``: the task's options)."""
+def open_cube_task(task: str, **env_kwargs: Any) -> tuple[Any, Any]:
+    """(env, expert) of a cube task (``env_kwargs``: the task's options).
+
+    Raises:
+        ValueError: the task has no expert, or no cube.
+    """
     import gymnasium as gym
 
     import gym_kadp  # noqa: F401  (registers the tasks)
-    from gym_kadp.experts.base import run_episode
     from gym_kadp.experts.registry import make_expert
 
+    expert = make_expert(task)
     env = gym.make(f"gym_kadp/{task}", **env_kwargs)
     if not hasattr(env.unwrapped, "cube_position"):
         env.close()
         raise ValueError(f"{task} has no cube: grasp-tolerance shifts the cube an expert plans for")
-    expert = make_expert(task)
+    return env, expert
+
+
+def tolerance(env: Any, expert: Any, seeds: list[int], offsets: list[tuple[float, float]]) -> list[dict]:
+    """Successes of ``expert`` in ``env`` (:func:`open_cube_task`) per (dx, dy) offset (mm) over ``seeds``."""
+    from gym_kadp.experts.base import run_episode
+
     rows = []
     for dx, dy in offsets:
         aim_off(expert, np.array([dx, dy, 0.0]) / 1000.0)
@@ -88,7 +88,6 @@ def tolerance(task: str, seeds: range, offsets: list[tuple[float, float]], **env
         rows.append({"dx_mm": dx, "dy_mm": dy, "successes": int(successes), "episodes": len(seeds),
                      "wall_s": round(time.perf_counter() - started, 1)})
         print(json.dumps(rows[-1]), flush=True)
-    env.close()
     return rows
 
 
@@ -101,18 +100,26 @@ def main(argv: list[str] | None = None) -> None:
                         help="SO-101 tasks: the jaw's torque, N m (default: the task's)")
     parser.add_argument("--output", type=Path, default=None, help="also write the rows as JSON here")
     args = parser.parse_args(argv)
+    from lerobot_kadp.diagnostics.closed_loop import parse_seeds
+
     try:
         seeds, offsets = parse_seeds(args.seeds), [parse_offset(text) for text in args.offsets]
     except ValueError as error:
         parser.error(str(error))
+    env_kwargs = {} if args.jaw_torque is None else {"jaw_torque": args.jaw_torque}
     try:
-        env_kwargs = {} if args.jaw_torque is None else {"jaw_torque": args.jaw_torque}
-        rows = tolerance(args.task, seeds, offsets, **env_kwargs)
-    except ValueError as error:  # no expert or no cube: said before any episode runs
+        env, expert = open_cube_task(args.task, **env_kwargs)
+    except ValueError as error:
         parser.error(str(error))
+    started = time.perf_counter()
+    rows = tolerance(env, expert, seeds, offsets)
+    env.close()
     if args.output is not None:
         from lerobot_kadp.data.safe_files import write_text_atomically
+        from lerobot_kadp.experiments.grid import project_commit
 
         args.output.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(args.output, json.dumps({"task": args.task, "seeds": [seeds[0], seeds[-1]],
-                                                        "env_kwargs": env_kwargs, "rows": rows}, indent=2))
+        record = {"command": " ".join(["kadp-diagnose grasp-tolerance", *(argv if argv is not None else sys.argv[1:])]),
+                  "commit": project_commit(), "task": args.task, "seeds": seeds, "env_kwargs": env_kwargs,
+                  "rows": rows, "wall_s": round(time.perf_counter() - started, 1)}
+        write_text_atomically(args.output, json.dumps(record, indent=2))

@@ -78,7 +78,7 @@ def result_path(output: Path, cell: Cell) -> Path:
     return output / "results" / f"{cell.name}.json"
 
 
-def _commit() -> str | None:
+def project_commit() -> str | None:
     """The checked-out commit of the project, when it runs from a git checkout."""
     try:
         done = subprocess.run(
@@ -193,7 +193,7 @@ def _launch(output: Path, cell: Cell, command: list[str]) -> tuple[dict, dict]:
     log = output / cell.task / f"{cell.name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     launch = {"command": ["kadp-quickstart", *command[1:]],  # by name: the result does not depend on the install
-              "commit": _commit()}  # what the run starts from (an editable install picks up later edits too)
+              "commit": project_commit()}  # what the run starts from (an editable install picks up later edits too)
     started = time.perf_counter()
     with log.open("a") as handle:
         handle.write(f"== launch at {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(command)}\n")
