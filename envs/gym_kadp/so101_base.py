@@ -15,9 +15,8 @@ adds what differs:
 - Cameras sized to the SO-101's 30 cm reach.
 - The model's visual meshes share geom group 2 with gym_kadp's task objects; they are
   moved to the robot's visual group so that point clouds hold no robot unless asked.
-- The jaw's servo pushes with the torque LeRobot's follower leaves it
-  (:data:`GRIPPER_HOLDING_TORQUE`), not the servo's full 3.35 N m: at full torque the jaw
-  swung shut hard enough to knock the cube away whenever the pads were 5 mm off it.
+- The jaw's servo pushes with the torque LeRobot's follower leaves it while it holds an
+  object (:data:`GRIPPER_HOLDING_TORQUE`), not the servo's full torque.
 - Grasping goes through the jaw pads: the model's collision meshes are convex hulls of
   whole links (the fixed jaw's hull covers the wrist), so task objects collide only with
   the two pad boxes (collision bit 2, as the model ships them) and the table.
@@ -53,12 +52,9 @@ SERVO_MAX_TORQUE = 3.35
 """N m: the STS3215's torque, the force range of every actuator in the shipped model."""
 
 GRIPPER_HOLDING_TORQUE = 0.84
-"""N m: the jaw actuator's force range. LeRobot's ``so_follower`` limits the gripper's
-STS3215 to 50% of its 3.35 N m, and to 25% once the servo is overloaded, as it is while it
-squeezes an object; 25% is what holds a grasp. With the shipped model's full torque the
-SO101PickCube-v0 expert lifted the cube on 0 or 1 of 20 seeds when it aimed 5 mm to the side
-of it or 8 mm off along the closing direction; at this torque on 18 to 20 of 20
-(``docs/results/so101.md``)."""
+"""N m: the jaw actuator's default force range, 25% of the servo's. LeRobot's ``so_follower``
+limits the gripper's STS3215 to 50% of its torque, and to 25% once overloaded, as it is while
+it squeezes an object. Why the SO-101 tasks need it: ``docs/results/so101.md``."""
 
 _JAW_RANGE = (-0.17453297762778586, 1.7453291995659765)
 """The jaw joint's range in the shipped model (rad): closed to fully open."""
