@@ -50,7 +50,7 @@ import numpy as np
 
 from gym_kadp.base import PandaTaskEnv
 from gym_kadp.scene import TASK_GROUP
-from gym_kadp.tasks.button_stand import ButtonStand, ButtonStandDesign, build_button_stand
+from gym_kadp.tasks.button_stand import ButtonPressTask, ButtonStand, ButtonStandDesign, build_button_stand
 
 DISTANCE_RANGE = (0.32, 0.34)
 ELEVATION_RANGE = (np.deg2rad(15.0), np.deg2rad(40.0))
@@ -76,10 +76,11 @@ STAND = ButtonStandDesign(
 SHOULDER_BODY = "panda0_link2"  # its origin is the joint 1-3 intersection
 
 
-class PushButtonElbowEnv(PandaTaskEnv):
+class PushButtonElbowEnv(ButtonPressTask, PandaTaskEnv):
     task_description = "Press the red button with the elbow."
     max_episode_steps = 120
     manipulated_bodies = ("button",)
+    press_threshold = PRESS_THRESHOLD
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -103,25 +104,5 @@ class PushButtonElbowEnv(PandaTaskEnv):
         self.button_stand.place(face, yaw=azimuth - np.pi / 2)
 
     # ------------------------------------------------------------------ task state
-    @property
-    def button_travel(self) -> float:
-        """How far the button is pushed into its housing (m): 0 at rest, positive pressed."""
-        return self.button_stand.travel
-
-    @property
-    def button_face_position(self) -> np.ndarray:
-        """The rest centre of the button's face (world frame): where a press starts."""
-        return self.button_stand.face_position
-
-    @property
-    def button_axis(self) -> np.ndarray:
-        """Unit vector the button moves along when pressed (world frame)."""
-        return self.button_stand.axis
-
-    @property
-    def button_contact_bodies(self) -> tuple[str, ...]:
-        """Names of the robot bodies touching the button now, sorted."""
-        return self.button_stand.bodies_touching(self.robot_geom)
-
-    def _is_success(self) -> bool:
-        return bool(self.button_travel >= PRESS_THRESHOLD and self.button_stand.touched_by(self.arm_geom))
+    def _pressing_geoms(self) -> np.ndarray:
+        return self.arm_geom

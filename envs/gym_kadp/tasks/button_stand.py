@@ -151,3 +151,39 @@ class ButtonStand:
         """Names of the bodies of the ``geom_mask`` geoms touching the button now, sorted."""
         model = self.model
         return tuple(sorted({model.body(int(model.geom_bodyid[g])).name for g in self.touching_geoms() if geom_mask[g]}))
+
+
+class ButtonPressTask:
+    """Mixin of the button tasks' state and success: set :attr:`button_stand` in ``__init__``,
+    :attr:`press_threshold`, and :meth:`_pressing_geoms` (the geoms whose press counts)."""
+
+    button_stand: ButtonStand
+    press_threshold: float
+    robot_geom: np.ndarray
+
+    def _pressing_geoms(self) -> np.ndarray:
+        """(ngeom,) bool: the robot geoms whose touch, with the button pressed far enough, succeeds."""
+        raise NotImplementedError
+
+    @property
+    def button_travel(self) -> float:
+        """How far the button is pushed into its housing (m): 0 at rest, positive pressed."""
+        return self.button_stand.travel
+
+    @property
+    def button_face_position(self) -> np.ndarray:
+        """The rest centre of the button's face (base frame): where a press starts."""
+        return self.button_stand.face_position
+
+    @property
+    def button_axis(self) -> np.ndarray:
+        """Unit vector the button moves along when pressed (base frame)."""
+        return self.button_stand.axis
+
+    @property
+    def button_contact_bodies(self) -> tuple[str, ...]:
+        """Names of the robot bodies touching the button now, sorted."""
+        return self.button_stand.bodies_touching(self.robot_geom)
+
+    def _is_success(self) -> bool:
+        return bool(self.button_travel >= self.press_threshold and self.button_stand.touched_by(self._pressing_geoms()))

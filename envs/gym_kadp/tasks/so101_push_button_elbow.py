@@ -51,7 +51,7 @@ import numpy as np
 
 from gym_kadp.scene import TASK_GROUP
 from gym_kadp.so101_base import PAD_CONTACT_BIT, SO101TaskEnv
-from gym_kadp.tasks.button_stand import ButtonStand, ButtonStandDesign, build_button_stand
+from gym_kadp.tasks.button_stand import ButtonPressTask, ButtonStand, ButtonStandDesign, build_button_stand
 
 RADIUS_RANGE = (0.10, 0.13)
 HEIGHT_RANGE = (0.21, 0.24)
@@ -80,10 +80,11 @@ ELBOW_BODIES = ("upper_arm", "lower_arm")
 STAND_CONTACT_BITS = 1 | PAD_CONTACT_BIT  # the arm's collision hulls (bit 1) and the jaw pads
 
 
-class SO101PushButtonElbowEnv(SO101TaskEnv):
+class SO101PushButtonElbowEnv(ButtonPressTask, SO101TaskEnv):
     task_description = "Press the red button with the forearm."
     max_episode_steps = 60
     manipulated_bodies = ("button",)
+    press_threshold = PRESS_THRESHOLD
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -112,25 +113,5 @@ class SO101PushButtonElbowEnv(SO101TaskEnv):
         self.button_stand.place(face, yaw=azimuth - np.pi / 2)
 
     # ------------------------------------------------------------------ task state
-    @property
-    def button_travel(self) -> float:
-        """How far the button is pushed into its housing (m): 0 at rest, positive pressed."""
-        return self.button_stand.travel
-
-    @property
-    def button_face_position(self) -> np.ndarray:
-        """The rest centre of the button's face (base frame): where a press starts."""
-        return self.button_stand.face_position
-
-    @property
-    def button_axis(self) -> np.ndarray:
-        """Unit vector the button moves along when pressed (base frame)."""
-        return self.button_stand.axis
-
-    @property
-    def button_contact_bodies(self) -> tuple[str, ...]:
-        """Names of the robot bodies touching the button now, sorted."""
-        return self.button_stand.bodies_touching(self.robot_geom)
-
-    def _is_success(self) -> bool:
-        return bool(self.button_travel >= PRESS_THRESHOLD and self.button_stand.touched_by(self._elbow_geom))
+    def _pressing_geoms(self) -> np.ndarray:
+        return self._elbow_geom
