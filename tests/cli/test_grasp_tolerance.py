@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from helpers.cli import run, script
+
+pytestmark = pytest.mark.e2e  # kadp-diagnose has its default-run test (pose-space-round-trip)
 
 
 def test_offsets_are_counted_and_recorded(tmp_path):
