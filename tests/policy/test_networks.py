@@ -36,6 +36,30 @@ def test_point_encoder_pools_before_its_last_relu_with_the_values_and_gradients_
     assert fast_gradient.abs().sum() > 0
 
 
+def _weight_gradients(encoder: PointCloudEncoder, features: torch.Tensor) -> list[torch.Tensor]:
+    return list(torch.autograd.grad(features.square().sum(), list(encoder.parameters())))
+
+
+def test_point_encoder_trains_through_its_winning_points_with_every_points_values_and_gradients():
+    """With a gradient wanted, only the pooled winners are run with autograd; against the full
+    per-point pass the values are the same and the weight gradients equal up to float order, on
+    clouds with repeated points (as gym_kadp pads them) and differing winner counts."""
+    torch.manual_seed(2)
+    encoder = PointCloudEncoder(hidden_dims=(16, 32, 48), out_dim=8)
+    points = torch.randn(3, 2, 40, 3)
+    points[0, 0, 20:] = points[0, 0, :20]  # every point twice
+    points[1, 1, 5:] = points[1, 1, 4]  # five distinct points
+    features = encoder(points)
+    winners_gradients = _weight_gradients(encoder, features)
+    reference = encoder.project(encoder.per_point(points).max(dim=-2).values)
+    torch.testing.assert_close(features, reference, atol=1e-6, rtol=1e-6)
+    for fast, full in zip(winners_gradients, _weight_gradients(encoder, reference), strict=True):
+        torch.testing.assert_close(fast, full, atol=1e-6, rtol=1e-5)
+    assert all(g.abs().sum() > 0 for g in winners_gradients)
+    with torch.no_grad():  # inference takes the plain pass and agrees
+        torch.testing.assert_close(encoder(points), features.detach(), atol=1e-6, rtol=1e-6)
+
+
 def test_unet_shapes_and_conditioning_matters():
     torch.manual_seed(0)
     net = CrossAttentionUNet1D(action_dim=25, cond_dim=32, down_dims=(32, 64, 128))

@@ -55,13 +55,55 @@ class PointCloudEncoder(nn.Module):
         The last ReLU runs after the max-pool rather than before: ReLU is non-decreasing, so
         max_p ReLU(y_p) = ReLU(max_p y_p) exactly, and the gradient reaches the same winning
         points; the ReLU and its backward then touch one value per channel instead of one per
-        point and channel (the largest tensors of the training step). The layers and their
-        weights are those of ``per_point``, so checkpoints load unchanged.
+        point and channel. The layers and their weights are those of ``per_point``, so
+        checkpoints load unchanged.
+
+        When a gradient is wanted (training), only the winning points are run with autograd:
+        see :meth:`_pooled_through_winners`. Same values; the same gradients up to the order
+        of float sums.
         """
         if points.shape[-1] != 3:
             raise ValueError(f"point clouds must have shape (..., P, 3), got {tuple(points.shape)}")
-        *features, last_relu = self.per_point
-        per_point = points
+        wants_gradient = torch.is_grad_enabled() and (
+            points.requires_grad or any(p.requires_grad for p in self.per_point.parameters())
+        )
+        pooled = self._pooled_through_winners(points) if wants_gradient else self._point_features(points).max(dim=-2).values
+        return self.project(self.per_point[-1](pooled))
+
+    def _point_features(self, points: torch.Tensor) -> torch.Tensor:
+        """(..., P, 3) -> (..., P, C): the per-point MLP without its last ReLU."""
+        *features, _last_relu = self.per_point
         for layer in features:
-            per_point = layer(per_point)
-        return self.project(last_relu(per_point.max(dim=-2).values))
+            points = layer(points)
+        return points
+
+    def _pooled_through_winners(self, points: torch.Tensor) -> torch.Tensor:
+        """(..., P, 3) -> (..., C): the max-pool of :meth:`_point_features`, differentiable.
+
+        The max-pool's gradient reaches one point per channel, and the per-point MLP treats
+        each point on its own, so only the points that win some channel take part in the
+        backward pass (on trained PushButtonElbow-v0 clouds, 57 of 256). Every point is run
+        once without autograd to find the winners; the distinct winners of each cloud (padded
+        by repeats to the largest count in the batch) are run again with autograd, and each
+        channel reads its winner's row. The forward values are the pooled maxima; the
+        activations kept for the backward are those of the winners only.
+        """
+        *lead, count, _ = points.shape
+        clouds = points.reshape(-1, count, 3)
+        with torch.no_grad():
+            winners = self._point_features(clouds).argmax(dim=-2)  # (N, C): the point each channel pools
+            ordered = winners.sort(dim=-1).values
+            first = torch.ones_like(ordered, dtype=torch.bool)
+            first[:, 1:] = ordered[:, 1:] != ordered[:, :-1]
+            distinct_count = int(first.sum(dim=-1).max())
+            # Each cloud's distinct winners first (stable), then repeats of its own winners as padding.
+            keep = torch.argsort((~first).to(torch.uint8), dim=-1, stable=True)[:, :distinct_count]
+            distinct = torch.gather(ordered, 1, keep)  # (N, K)
+            row_of_point = torch.zeros(clouds.shape[:2], dtype=torch.long, device=points.device)
+            slots = torch.arange(distinct_count, device=points.device).expand_as(distinct)
+            row_of_point.scatter_(1, distinct, slots)  # a repeated point maps to one of its equal rows
+            row_of_channel = torch.gather(row_of_point, 1, winners)  # (N, C)
+        winning_points = torch.gather(clouds, 1, distinct[..., None].expand(-1, -1, 3))
+        features = self._point_features(winning_points)  # (N, K, C), with autograd
+        pooled = torch.gather(features, 1, row_of_channel[:, None, :]).squeeze(1)
+        return pooled.reshape(*lead, pooled.shape[-1])
