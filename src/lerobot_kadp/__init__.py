@@ -9,8 +9,14 @@ factory imports by name (``configuration_kadp``, ``modeling_kadp``, ``processor_
 
 import os
 
+from lerobot_kadp.data.video_decoder_choice import install as _say_video_decoder_once
+
 # Headless rendering (eval videos) needs EGL; it must be chosen before MuJoCo is imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# LeRobot's video decoder choice is said once per process, in one line, by every entry point
+# of the project (LeRobot's CLIs through the plugin, kadp-* directly); it imports only logging.
+_say_video_decoder_once()
 
 __version__ = "0.1.0"
 

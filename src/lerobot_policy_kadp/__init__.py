@@ -9,8 +9,9 @@ can be used without it.
 
 It also lets small tabular datasets (KADP's point-cloud recordings) be read from memory in
 lerobot-train: see :mod:`lerobot_kadp.data.lerobot06_in_memory_patch` for why and for the safeguards;
-and it says LeRobot's video decoder choice once per process (PyAV where torchcodec cannot load),
-in one line instead of LeRobot's repeated tracebacks: see :mod:`lerobot_kadp.data.video_decoder_choice`.
+and, by importing :mod:`lerobot_kadp`, it says LeRobot's video decoder choice once per process
+(PyAV where torchcodec cannot load), in one line instead of LeRobot's repeated tracebacks: see
+:mod:`lerobot_kadp.data.video_decoder_choice`.
 """
 
 from lerobot_kadp.policy import processor_kadp  # noqa: F401  (registers the processor steps)
@@ -20,9 +21,7 @@ from lerobot_kadp.teleoperators.kadp_expert import kadp_expert  # noqa: F401  (r
 from lerobot_kadp.policy.configuration_kadp import KADPConfig
 from lerobot_kadp.envs.configs import KADPEnvConfig
 from lerobot_kadp.data.lerobot06_in_memory_patch import install as _install_in_memory_reading
-from lerobot_kadp.data.video_decoder_choice import install as _say_video_decoder_once
 
 _install_in_memory_reading()
-_say_video_decoder_once()
 
 __all__ = ["KADPConfig", "KADPEnvConfig"]

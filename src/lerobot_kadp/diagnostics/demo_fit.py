@@ -105,9 +105,6 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seeds the frames drawn and the diffusion noise")
     parser.add_argument("--output", type=Path, default=None, help="also write the record as JSON here")
     args = parser.parse_args(argv)
-    from lerobot_kadp.data.video_decoder_choice import install
-
-    install()  # one line on the video decoder, not LeRobot's tracebacks
     if not (args.data_root / "meta" / "info.json").is_file():
         parser.error(f"{args.data_root} must be a LeRobotDataset folder (meta/info.json)")
     if args.samples < 1 or args.batch_size < 1:
