@@ -95,6 +95,30 @@ def test_image_encoder_refuses_frames_of_another_shape_or_integer_frames():
         ImageEncoderSettings(image_shape=(3, SIZE, SIZE), crop_shape=(32, 32))
 
 
+def test_three_stage_trunk_keeps_a_finer_feature_map_with_fewer_weights():
+    full = ImageEncoderSettings(image_shape=(3, SIZE, SIZE), crop_shape=(36, 36))
+    three = ImageEncoderSettings(image_shape=(3, SIZE, SIZE), crop_shape=(36, 36), trunk_stages=3)
+    assert three.feature_shape == (256, 3, 3) and full.feature_shape == (512, 2, 2)
+    torch.manual_seed(0)
+    encoder = ImageEncoder(three, out_dim=8)
+    frames = torch.rand(2, 3, SIZE, SIZE)
+    with torch.no_grad():
+        assert encoder.trunk(encoder.prepare(frames)).shape[1:] == three.feature_shape
+    assert encoder(frames).shape == (2, 8)
+    count = lambda module: sum(p.numel() for p in module.parameters())  # noqa: E731
+    assert count(encoder) < count(ImageEncoder(full, out_dim=8)) / 3
+    # three stages halve the downsampling: frames down to 17 pixels still give a 2 x 2 map
+    assert ImageEncoderSettings(image_shape=(3, 17, 17), trunk_stages=3).feature_shape[1:] == (2, 2)
+    with pytest.raises(ValueError, match=r">= 17 pixels"):
+        ImageEncoderSettings(image_shape=(3, 16, 16), trunk_stages=3)
+    with pytest.raises(ValueError, match=r"trunk_stages must be one of \(3, 4\), got 5"):
+        ImageEncoderSettings(image_shape=(3, SIZE, SIZE), trunk_stages=5)
+    with pytest.raises(SettingError, match=r"image_trunk_stages must be one of \[3, 4\], got 2"):
+        camera_config(image_trunk_stages=2)
+    config = camera_config(image_trunk_stages=3)
+    assert {s.trunk_stages for s in config.camera_encoder_settings()} == {3}
+
+
 @pytest.mark.parametrize("shared", [True, False])
 def test_camera_encoders_give_one_token_per_camera_and_step(shared):
     settings = ImageEncoderSettings(image_shape=(3, SIZE, SIZE), crop_shape=(36, 36))

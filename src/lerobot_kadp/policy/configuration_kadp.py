@@ -21,7 +21,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_kadp.errors import SettingError
 from lerobot_kadp.feature_keys import POINTCLOUD_KEY
-from lerobot_kadp.policy.networks.image_encoder import RGB_CHANNELS, ImageEncoderSettings
+from lerobot_kadp.policy.networks.image_encoder import RGB_CHANNELS, TRUNK_STAGES, ImageEncoderSettings
 from lerobot_kadp.policy.optimizer import KADPAdamWConfig
 from lerobot_kadp.kinematics.registry import (
     get_description,
@@ -208,6 +208,8 @@ class KADPConfig(PreTrainedConfig):
         image_shared_encoder: one encoder reads every camera (True) or each camera has its
             own (False); cameras of different frame sizes need their own.
         image_keypoints: spatial-softmax keypoints per camera before the token projection.
+        image_trunk_stages: residual stages of the ResNet-18 trunk kept: 4 (as published) or
+            3 (no last stage: keypoints on a feature map twice as fine, a quarter of the weights).
 
     What it was trained on (written at training time from the dataset; checked when the policy
     is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
@@ -262,6 +264,7 @@ class KADPConfig(PreTrainedConfig):
     image_use_group_norm: bool = True
     image_shared_encoder: bool = True
     image_keypoints: int = 32
+    image_trunk_stages: int = 4
 
     # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
     trained_tasks: tuple[str, ...] | None = None
@@ -429,6 +432,8 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"image_crop_ratio must be in (0, 1] (1.0: no crop), got {self.image_crop_ratio}")
         if self.image_keypoints < 1:
             raise SettingError(f"image_keypoints must be >= 1, got {self.image_keypoints}")
+        if self.image_trunk_stages not in TRUNK_STAGES:
+            raise SettingError(f"image_trunk_stages must be one of {list(TRUNK_STAGES)}, got {self.image_trunk_stages}")
 
     def _resolve_robot_description(self) -> None:
         """Read ``robot_file`` into ``robot_description``, and make that description known by name."""
@@ -685,7 +690,7 @@ class KADPConfig(PreTrainedConfig):
             settings.append(ImageEncoderSettings(
                 image_shape=shape, resize_shape=self.image_resize_shape, crop_shape=crop,
                 random_crop=self.image_crop_is_random, group_norm=self.image_use_group_norm,
-                keypoints=self.image_keypoints,
+                keypoints=self.image_keypoints, trunk_stages=self.image_trunk_stages,
             ))
         if self.image_shared_encoder and len({s.image_shape for s in settings}) > 1:
             shapes = {key: s.image_shape for key, s in zip(self.camera_keys, settings)}

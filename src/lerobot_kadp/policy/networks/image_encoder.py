@@ -1,7 +1,8 @@
 """RGB camera frames -> observation tokens: a ResNet-18 trunk with spatial-softmax keypoints.
 
 The encoder follows the image encoder of Diffusion Policy as LeRobot ships it for its
-``diffusion`` policy: a torchvision ResNet-18 without its pooling and classifier (built
+``diffusion`` policy: a torchvision ResNet-18 without its pooling and classifier (optionally
+stopped after its third residual stage, for a feature map twice as fine; built
 with ``weights=None``: no pretrained weights are downloaded), BatchNorm replaced by
 GroupNorm (batch statistics are unreliable at the small batches diffusion policies train
 with, and an exponential moving average of the weights averages no running statistics),
@@ -29,24 +30,31 @@ RGB_CHANNELS = 3
 CHANNELS_PER_GROUP = 16
 """GroupNorm group size replacing the trunk's BatchNorm (ResNet-18's widths 64-512 give 4-32 groups)."""
 
-TRUNK_CHANNELS = 512
-"""Channels of ResNet-18's last stage."""
+STAGE_CHANNELS = (64, 128, 256, 512)
+"""Channels out of ResNet-18's residual stages layer1 ... layer4."""
+
+TRUNK_STAGES = (3, 4)
+"""How many residual stages a trunk may keep: all four (ResNet-18 as published), or three
+(no layer4: a feature map twice as fine, 256 channels, a quarter of the weights)."""
 
 TRUNK_DOWNSAMPLING = ((7, 2, 3), (3, 2, 1), (3, 2, 1), (3, 2, 1), (3, 2, 1))
 """(kernel, stride, padding) of ResNet-18's strided layers, in order: conv1, the max-pool, and the
 first convolution of layer2, layer3, layer4 (their 1x1 shortcuts give the same size)."""
 
 
-def trunk_feature_size(pixels: int) -> int:
-    """Side of the trunk's feature map for an input side of ``pixels`` (about pixels / 32)."""
-    for kernel, stride, padding in TRUNK_DOWNSAMPLING:
+def trunk_feature_size(pixels: int, stages: int = 4) -> int:
+    """Side of the feature map of a trunk of ``stages`` residual stages for an input side of
+    ``pixels`` (about pixels / 32 with four, pixels / 16 with three)."""
+    for kernel, stride, padding in TRUNK_DOWNSAMPLING[: stages + 1]:
         pixels = (pixels + 2 * padding - kernel) // stride + 1
     return pixels
 
 
-MIN_TRUNK_INPUT = next(n for n in range(1, 1024) if trunk_feature_size(n) >= 2)
-"""The smallest (cropped) frame side whose feature map is at least 2 cells wide (33 pixels): on a
-single cell, spatial softmax gives the same keypoint whatever the frame shows."""
+def min_trunk_input(stages: int) -> int:
+    """The smallest (cropped) frame side whose feature map is at least 2 cells wide (33 pixels
+    with four stages, 17 with three): on a single cell, spatial softmax gives the same keypoint
+    whatever the frame shows."""
+    return next(n for n in range(1, 1024) if trunk_feature_size(n, stages) >= 2)
 
 
 @dataclass(frozen=True)
@@ -60,6 +68,7 @@ class ImageEncoderSettings:
         random_crop: crop at a random place while training (always the centre at inference).
         group_norm: replace the trunk's BatchNorm by GroupNorm.
         keypoints: spatial-softmax keypoints (each gives an (x, y) in [-1, 1]).
+        trunk_stages: residual stages of ResNet-18 kept, one of :data:`TRUNK_STAGES`.
     """
 
     image_shape: tuple[int, int, int]
@@ -68,6 +77,7 @@ class ImageEncoderSettings:
     random_crop: bool = True
     group_norm: bool = True
     keypoints: int = 32
+    trunk_stages: int = 4
 
     def __post_init__(self) -> None:
         if len(self.image_shape) != 3 or self.image_shape[0] != RGB_CHANNELS or min(self.image_shape) < 1:
@@ -82,10 +92,13 @@ class ImageEncoderSettings:
             )
         if self.keypoints < 1:
             raise ValueError(f"keypoints must be >= 1, got {self.keypoints}")
-        if min(self.trunk_input_shape) < MIN_TRUNK_INPUT:
+        if self.trunk_stages not in TRUNK_STAGES:
+            raise ValueError(f"trunk_stages must be one of {TRUNK_STAGES}, got {self.trunk_stages}")
+        smallest = min_trunk_input(self.trunk_stages)
+        if min(self.trunk_input_shape) < smallest:
             raise ValueError(
                 f"the frames reach the image encoder at (height, width) = {self.trunk_input_shape} (after resize "
-                f"and crop); both must be >= {MIN_TRUNK_INPUT} pixels, else the ResNet-18 feature map is a single "
+                f"and crop); both must be >= {smallest} pixels, else the ResNet-18 feature map is a single "
                 f"cell and its keypoints cannot move: record larger frames, or resize / crop less"
             )
 
@@ -103,7 +116,8 @@ class ImageEncoderSettings:
     def feature_shape(self) -> tuple[int, int, int]:
         """(channels, height, width) of the trunk's feature map."""
         height, width = self.trunk_input_shape
-        return TRUNK_CHANNELS, trunk_feature_size(height), trunk_feature_size(width)
+        stages = self.trunk_stages
+        return STAGE_CHANNELS[stages - 1], trunk_feature_size(height, stages), trunk_feature_size(width, stages)
 
 
 def _batch_norm_to_group_norm(module: nn.Module) -> nn.Module:
@@ -116,11 +130,12 @@ def _batch_norm_to_group_norm(module: nn.Module) -> nn.Module:
     return module
 
 
-def resnet18_trunk(group_norm: bool) -> nn.Sequential:
-    """ResNet-18 up to its last residual stage, (N, 3, H, W) -> (N, 512, ~H/32, ~W/32); random weights."""
+def resnet18_trunk(group_norm: bool, stages: int = 4) -> nn.Sequential:
+    """ResNet-18 up to its residual stage ``stages`` (random weights): (N, 3, H, W) -> (N, 512,
+    ~H/32, ~W/32) with all four, (N, 256, ~H/16, ~W/16) with three."""
     resnet = torchvision.models.resnet18(weights=None)
-    stages = ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3", "layer4")
-    trunk = nn.Sequential(*(getattr(resnet, name) for name in stages))
+    layers = ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3", "layer4")[: 4 + stages]
+    trunk = nn.Sequential(*(getattr(resnet, name) for name in layers))
     return _batch_norm_to_group_norm(trunk) if group_norm else trunk
 
 
@@ -180,7 +195,7 @@ class ImageEncoder(nn.Module):
     def __init__(self, settings: ImageEncoderSettings, out_dim: int) -> None:
         super().__init__()
         self.settings = settings
-        self.trunk = resnet18_trunk(settings.group_norm)
+        self.trunk = resnet18_trunk(settings.group_norm, settings.trunk_stages)
         self.keypoints = SpatialSoftmaxKeypoints(settings.feature_shape, settings.keypoints)
         self.project = nn.Sequential(nn.Linear(2 * settings.keypoints, out_dim), nn.LayerNorm(out_dim))
         self.out_dim = out_dim
