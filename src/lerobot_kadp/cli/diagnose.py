@@ -4,6 +4,7 @@
     kadp-diagnose compare-ik-solvers CHECKPOINT --task PutCubeInCabinet-v0 --seeds 1000-1001
     kadp-diagnose demo-fit DATA_ROOT CHECKPOINT [CHECKPOINT ...] --samples 160
     kadp-diagnose grasp-tolerance --task SO101PickCube-v0 --seeds 1000-1019 --offsets 0,0 8,0 0,5
+    kadp-diagnose open-loop DATA_ROOT CHECKPOINT [CHECKPOINT ...] --episodes 0-4
     kadp-diagnose pose-space-round-trip DATA_ROOT --task PutCubeInCabinet-v0 --action-space ee
     kadp-diagnose push-button-phase-error CHECKPOINT DATA_ROOT --episodes 5
 """
@@ -18,6 +19,7 @@ PROBES: dict[str, tuple[str, str]] = {
     "compare-ik-solvers": ("compare_ik_solvers", "batched warm-started IK vs mink one target at a time"),
     "demo-fit": ("demo_fit", "KADP checkpoints' training loss on the same recorded frames and noise"),
     "grasp-tolerance": ("grasp_tolerance", "how far off a cube task's expert may grasp before the pick fails"),
+    "open-loop": ("open_loop", "checkpoints' actions along their demonstrations, recorded vs rendered frames"),
     "pose-space-round-trip": ("pose_space_round_trip", "demonstrations replayed through DP3-EE / DP3-ERJ's IK"),
     "push-button-phase-error": ("push_button_phase_error", "where a PushButtonElbow policy departs from its demos"),
 }

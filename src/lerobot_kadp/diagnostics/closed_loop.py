@@ -36,6 +36,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from lerobot_kadp.diagnostics.checkpoint_loading import load_as_lerobot_eval
+
 FINGERS = ("panda0_leftfinger", "panda0_rightfinger")
 KITCHEN_TASKS = {"KitchenMicrowave-v0": "microhandle_site", "KitchenHingeCabinet-v0": "hinge_site2",
                  "KitchenSlideCabinet-v0": "slide_site"}
@@ -57,22 +59,9 @@ def parse_seeds(text: str) -> list[int]:
 
 def load(checkpoint: str, task: str, num_points: int):
     """Policy and the four processors, exactly as lerobot-eval builds them."""
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.envs.factory import make_env_config, make_env_pre_post_processors
-    from lerobot.policies.factory import make_policy, make_pre_post_processors
-    from lerobot.utils.import_utils import register_third_party_plugins
+    from lerobot_kadp.envs.configs import KADPEnvConfig
 
-    register_third_party_plugins()
-    env_config = make_env_config("kadp", task=task, num_points=num_points)
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    config.pretrained_path, config.device = checkpoint, "cpu"
-    policy = make_policy(cfg=config, env_cfg=env_config)
-    policy.eval()
-    pre, post = make_pre_post_processors(
-        policy_cfg=config, pretrained_path=checkpoint, preprocessor_overrides={"device_processor": {"device": "cpu"}}
-    )
-    env_pre, _ = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=config)
-    return policy, pre, post, env_pre
+    return load_as_lerobot_eval(checkpoint, KADPEnvConfig(task=task, num_points=num_points))
 
 
 WRIST_BODY = "panda0_link7"

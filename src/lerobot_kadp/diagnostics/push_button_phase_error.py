@@ -27,24 +27,18 @@ import numpy as np
 import pandas as pd
 import torch
 
+from lerobot_kadp.diagnostics.checkpoint_loading import load_as_lerobot_eval
+
 PRESS_START_M = 0.0005
 ELBOW_NODES = (2, 3)  # node8's nodes after joints 3 and 4: the elbow
 
 
 def _load(checkpoint: str, num_points: int):
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.envs.factory import make_env_config
-    from lerobot.policies.factory import make_policy, make_pre_post_processors
-    from lerobot.utils.import_utils import register_third_party_plugins
+    """(policy, preprocessor, postprocessor) as lerobot-eval builds them for PushButtonElbow-v0."""
+    from lerobot_kadp.envs.configs import KADPEnvConfig
 
-    register_third_party_plugins()
-    env_config = make_env_config("kadp", task="PushButtonElbow-v0", num_points=num_points)
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    config.pretrained_path, config.device = checkpoint, "cpu"
-    policy = make_policy(cfg=config, env_cfg=env_config).eval()
-    pre, post = make_pre_post_processors(
-        policy_cfg=config, pretrained_path=checkpoint, preprocessor_overrides={"device_processor": {"device": "cpu"}}
-    )
+    env_config = KADPEnvConfig(task="PushButtonElbow-v0", num_points=num_points)
+    policy, pre, post, _ = load_as_lerobot_eval(checkpoint, env_config)
     return policy, pre, post
 
 
