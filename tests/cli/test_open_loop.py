@@ -12,12 +12,15 @@ import shutil
 
 import pytest
 
+from helpers.checkpoints import save_tiny_checkpoint
 from lerobot_kadp.diagnostics.open_loop import main
 
+RECORDED_POINTS = 128
+"""The session recording's cloud size (``helpers.cli.collect``), which a replayed checkpoint must read."""
 
-def test_the_replay_follows_the_demonstration_and_both_sources_agree_for_a_cloud(
-    pick_recording, tiny_checkpoint, tmp_path
-):
+
+def test_the_replay_follows_the_demonstration_and_both_sources_agree_for_a_cloud(pick_recording, tmp_path):
+    tiny_checkpoint = save_tiny_checkpoint(tmp_path / "pretrained_model", num_points=RECORDED_POINTS)
     output = tmp_path / "replay.json"
     main([str(pick_recording), str(tiny_checkpoint), "--episodes", "0-1", "--output", str(output)])
     record = json.loads(output.read_text())
@@ -48,5 +51,5 @@ def test_recordings_without_seeds_episodes_out_of_range_and_non_policies_are_ref
         main([str(unseeded), str(tiny_checkpoint)])
     assert "must be a kadp-collect recording" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main([str(pick_recording), str(tmp_path)])
+        main([str(pick_recording), str(tmp_path), "--episodes", "0"])
     assert "must be a saved policy folder" in capsys.readouterr().err

@@ -16,8 +16,9 @@ TINY_CHECKPOINT_POINTS = 64
 """Points of ``observation.pointcloud`` the tiny checkpoint reads."""
 
 
-def save_tiny_checkpoint(folder: Path) -> Path:
-    """Save a small Panda point-cloud KADP policy (weights, config, both pipelines) in ``folder``.
+def save_tiny_checkpoint(folder: Path, num_points: int = TINY_CHECKPOINT_POINTS) -> Path:
+    """Save a small Panda point-cloud KADP policy (weights, config, both pipelines) in ``folder``,
+    reading clouds of ``num_points``.
 
     Untrained: the tests that use it check plumbing and the safety of what reaches a robot,
     not skill; it is made in-process, since a 2-step lerobot-train run costs a minute.
@@ -25,7 +26,7 @@ def save_tiny_checkpoint(folder: Path) -> Path:
     config = KADPConfig(
         device="cpu", down_dims=(32, 64), encoder_out_dim=32,
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (8,)),
-                        POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (TINY_CHECKPOINT_POINTS, 3))},
+                        POINTCLOUD_KEY: PolicyFeature(FeatureType.ENV, (num_points, 3))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (8,))},
     )
     torch.manual_seed(0)
