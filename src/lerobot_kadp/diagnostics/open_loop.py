@@ -63,14 +63,15 @@ def recording_settings(data_root: Path) -> dict[str, Any]:
     return progress
 
 
-def observed_keys(policy: Any) -> tuple[bool, tuple[str, ...]]:
-    """(reads the cloud, the camera features read) of a loaded policy."""
+def observed_keys(policy: Any) -> tuple[str, ...]:
+    """The observation features a loaded policy reads besides the joint state: its cameras, then its cloud."""
     from lerobot.utils.constants import OBS_IMAGES
 
     from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 
     inputs = policy.config.input_features
-    return POINTCLOUD_KEY in inputs, tuple(sorted(key for key in inputs if key.startswith(f"{OBS_IMAGES}.")))
+    cameras = tuple(sorted(key for key in inputs if key.startswith(f"{OBS_IMAGES}.")))
+    return (*cameras, *((POINTCLOUD_KEY,) if POINTCLOUD_KEY in inputs else ()))
 
 
 def replay_episode(policy: Any, pre: Any, post: Any, env_pre: Any, env: Any, dataset: Any, episode: int, seed: int,
@@ -79,9 +80,7 @@ def replay_episode(policy: Any, pre: Any, post: Any, env_pre: Any, env: Any, dat
     from lerobot.envs.utils import preprocess_observation
     from lerobot.utils.constants import ACTION, OBS_STATE
 
-    from lerobot_kadp.feature_keys import POINTCLOUD_KEY
-
-    reads_cloud, cameras = observed_keys(policy)
+    observed = observed_keys(policy)
     start = int(dataset.meta.episodes[episode]["dataset_from_index"])
     end = int(dataset.meta.episodes[episode]["dataset_to_index"])
     observation, _ = env.reset(seed=seed)
@@ -92,9 +91,9 @@ def replay_episode(policy: Any, pre: Any, post: Any, env_pre: Any, env: Any, dat
         batch = preprocess_observation({k: (v[None] if isinstance(v, np.ndarray) else v) for k, v in observation.items()})
         drift = max(drift, float((batch[OBS_STATE][0] - frame[OBS_STATE]).abs().max()))
         if source == "recorded":
-            for key in (*cameras, *((POINTCLOUD_KEY,) if reads_cloud else ())):
+            for key in observed:
                 batch[key] = frame[key][None].to(batch[key].dtype)
-        batch = {key: batch[key] for key in (OBS_STATE, *cameras, *((POINTCLOUD_KEY,) if reads_cloud else ()))}
+        batch = {key: batch[key] for key in (OBS_STATE, *observed)}
         batch["task"] = [str(frame.get("task", ""))]
         torch.manual_seed(index)  # the same sampling noise at the same step, whatever the source
         with torch.no_grad():
@@ -159,9 +158,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     dataset = LeRobotDataset("local/open_loop", root=args.data_root)
     for path, (policy, *_rest) in loaded.items():
-        reads_cloud, read_cameras = observed_keys(policy)
-        missing = [key for key in (*read_cameras, *(("observation.pointcloud",) if reads_cloud else ()))
-                   if key not in dataset.meta.features]
+        missing = [key for key in observed_keys(policy) if key not in dataset.meta.features]
         if missing:
             parser.error(f"{path} reads {missing}, which {args.data_root} does not hold")
     env = make_recording_env(settings["task"], int(settings["num_points"]), cameras, int(settings["image_size"]),
