@@ -134,18 +134,36 @@ def test_cross_attention_computes_what_torch_multihead_attention_does(cond_dim):
     assert torch.all(ours.query.bias == 0) and torch.all(ours.out.bias == 0)  # initialised like it, too
 
 
-@pytest.mark.parametrize(("kernel", "stride", "padding", "steps"), [(5, 1, 2, 8), (5, 1, 2, 2), (3, 2, 1, 8), (1, 1, 0, 4)])
-def test_matmul_conv_computes_what_torch_conv1d_computes(kernel, stride, padding, steps):
-    """Same output and gradients as nn.Conv1d with the same weights, so checkpoints carry over."""
-    from lerobot_kadp.policy.networks.unet import MatmulConv1d
+CONVOLUTIONS = [
+    # (ours, torch's, kernel, stride, padding, output padding (transposed only), steps)
+    ("MatmulConv1d", torch.nn.Conv1d, 5, 1, 2, None, 8),
+    ("MatmulConv1d", torch.nn.Conv1d, 5, 1, 2, None, 2),
+    ("MatmulConv1d", torch.nn.Conv1d, 3, 2, 1, None, 8),
+    ("MatmulConv1d", torch.nn.Conv1d, 1, 1, 0, None, 4),
+    ("MatmulConvTranspose1d", torch.nn.ConvTranspose1d, 4, 2, 1, 0, 2),  # the U-Net's upsampling
+    ("MatmulConvTranspose1d", torch.nn.ConvTranspose1d, 4, 2, 1, 0, 4),
+    ("MatmulConvTranspose1d", torch.nn.ConvTranspose1d, 3, 2, 1, 1, 5),
+    ("MatmulConvTranspose1d", torch.nn.ConvTranspose1d, 5, 1, 0, 0, 3),
+]
 
+
+@pytest.mark.parametrize(("ours_name", "torch_class", "kernel", "stride", "padding", "output_padding", "steps"),
+                         CONVOLUTIONS)
+def test_matmul_convolutions_compute_what_torch_convolutions_compute(
+    ours_name, torch_class, kernel, stride, padding, output_padding, steps
+):
+    """Same output and gradients as torch's module with the same weights, so checkpoints carry over."""
+    from lerobot_kadp.policy.networks import unet
+
+    extra = {} if output_padding is None else {"output_padding": output_padding}
     torch.manual_seed(0)
-    ours = MatmulConv1d(12, 20, kernel, stride=stride, padding=padding)
-    reference = torch.nn.Conv1d(12, 20, kernel, stride=stride, padding=padding)
+    ours = getattr(unet, ours_name)(12, 20, kernel, stride=stride, padding=padding, **extra)
+    reference = torch_class(12, 20, kernel, stride=stride, padding=padding, **extra)
     reference.load_state_dict(ours.state_dict())
     x = torch.randn(3, 12, steps, requires_grad=True)
     x_reference = x.detach().clone().requires_grad_(True)
     out, expected = ours(x), reference(x_reference)
+    assert out.shape == expected.shape
     torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
     weights = torch.randn_like(out)
     (out * weights).sum().backward()

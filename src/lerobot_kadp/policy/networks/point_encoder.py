@@ -91,7 +91,9 @@ class PointCloudEncoder(nn.Module):
         *lead, count, _ = points.shape
         clouds = points.reshape(-1, count, 3)
         with torch.no_grad():
-            winners = self._point_features(clouds).argmax(dim=-2)  # (N, C): the point each channel pools
+            # (N, C): the point each channel pools. ``max`` with indices, not ``argmax``: over the
+            # point axis (not the contiguous one) PyTorch's CPU argmax measured about 2x slower.
+            winners = self._point_features(clouds).max(dim=-2).indices
             ordered = winners.sort(dim=-1).values
             first = torch.ones_like(ordered, dtype=torch.bool)
             first[:, 1:] = ordered[:, 1:] != ordered[:, :-1]

@@ -54,6 +54,33 @@ class MatmulConv1d(nn.Conv1d):
         return out.view(batch, steps, self.out_channels).transpose(1, 2)
 
 
+
+class MatmulConvTranspose1d(nn.ConvTranspose1d):
+    """``nn.ConvTranspose1d`` computed on the CPU as one matrix product and a col2im sum.
+
+    The U-Net's upsampling layers double sequences of 2 and 4 steps; there PyTorch's CPU
+    transposed convolution spends most of its time setting up the kernel (measured about
+    1.5x the matrix product and ``F.fold``, forward and backward at batch 16). Every input
+    step is multiplied by the whole kernel at once, and ``F.fold`` adds each product into
+    the output steps it reaches. Parameters, initialisation and results are
+    ``nn.ConvTranspose1d``'s (up to the order of float sums); other devices and settings use
+    the native kernel.
+    """
+
+    def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
+        if (
+            x.device.type != "cpu" or x.ndim != 3 or self.groups != 1 or self.dilation != (1,)
+            or self.padding_mode != "zeros" or output_size is not None
+        ):
+            return super().forward(x, output_size)
+        batch, channels, steps = x.shape
+        (kernel,), (stride,), (padding,), (extra,) = self.kernel_size, self.stride, self.padding, self.output_padding
+        products = F.linear(x.transpose(1, 2).reshape(batch * steps, channels), self.weight.reshape(channels, -1).t())
+        columns = products.view(batch, steps, -1).transpose(1, 2)  # (B, C_out * K, T), K fastest
+        full = (steps - 1) * stride + kernel + extra
+        out = F.fold(columns, (1, full), (1, kernel), stride=(1, stride)).squeeze(2)[..., padding : full - padding]
+        return out if self.bias is None else out + self.bias[:, None]
+
 def _conv_block(channels_in: int, channels_out: int, kernel: int, groups: int) -> nn.Sequential:
     return nn.Sequential(
         MatmulConv1d(channels_in, channels_out, kernel, padding=kernel // 2),
@@ -162,7 +189,7 @@ class CrossAttentionUNet1D(nn.Module):
         for index, (c_in, c_out) in enumerate(zip(reversed_dims[:-1], reversed_dims[1:])):
             self.up.append(nn.ModuleList([
                 block(2 * c_in, c_out), block(c_out, c_out),
-                nn.ConvTranspose1d(c_out, c_out, 4, stride=2, padding=1),
+                MatmulConvTranspose1d(c_out, c_out, 4, stride=2, padding=1),
             ]))
         self.head = nn.Sequential(_conv_block(down_dims[0], down_dims[0], kernel, groups),
                                   MatmulConv1d(down_dims[0], action_dim, 1))
