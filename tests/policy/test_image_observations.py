@@ -61,15 +61,15 @@ def observation_only(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 # ---------------------------------------------------------------------------------------------- encoder
-def test_image_encoder_gives_one_token_per_frame_with_group_norm_and_crops():
+def test_image_encoder_gives_one_keypoint_token_per_frame_with_group_norm_and_crops():
     settings = ImageEncoderSettings(image_shape=(3, 40, 48), resize_shape=(44, 44), crop_shape=(40, 36), keypoints=8)
     torch.manual_seed(0)
     encoder = ImageEncoder(settings, out_dim=24)
     assert not any(isinstance(m, nn.BatchNorm2d) for m in encoder.modules())
     assert any(isinstance(m, nn.GroupNorm) for m in encoder.modules())
     frames = torch.rand(2, 3, 3, 40, 48)
-    assert encoder(frames).shape == (2, 3, 24)
-    assert encoder(frames[0]).shape == (3, 24)
+    assert encoder(frames).shape == (2, 3, 1, 24)
+    assert encoder(frames[0]).shape == (3, 1, 24)
     assert encoder.prepare(frames[0]).shape == (3, 3, 40, 36)
     with torch.no_grad():  # the feature map the keypoints were sized for is the trunk's
         assert encoder.trunk(encoder.prepare(frames[0])).shape[1:] == settings.feature_shape == (512, 2, 2)
@@ -104,7 +104,7 @@ def test_three_stage_trunk_keeps_a_finer_feature_map_with_fewer_weights():
     frames = torch.rand(2, 3, SIZE, SIZE)
     with torch.no_grad():
         assert encoder.trunk(encoder.prepare(frames)).shape[1:] == three.feature_shape
-    assert encoder(frames).shape == (2, 8)
+    assert encoder(frames).shape == (2, 1, 8)
     count = lambda module: sum(p.numel() for p in module.parameters())  # noqa: E731
     assert count(encoder) < count(ImageEncoder(full, out_dim=8)) / 3
     # three stages halve the downsampling: frames down to 17 pixels still give a 2 x 2 map
@@ -117,6 +117,35 @@ def test_three_stage_trunk_keeps_a_finer_feature_map_with_fewer_weights():
         camera_config(image_trunk_stages=2)
     config = camera_config(image_trunk_stages=3)
     assert {s.trunk_stages for s in config.camera_encoder_settings()} == {3}
+
+
+def test_feature_map_tokens_give_one_token_per_cell_that_reads_what_is_there(panda):
+    settings = ImageEncoderSettings(image_shape=(3, SIZE, SIZE), crop_shape=(36, 36), trunk_stages=3,
+                                    tokens="feature_map")
+    assert settings.feature_shape == (256, 3, 3) and settings.tokens_per_frame == 9
+    torch.manual_seed(0)
+    encoders = CameraEncoders((FRONT, WRIST), (settings, settings), out_dim=16, shared=True).eval()
+    frames = {FRONT: torch.rand(BATCH, 2, 3, SIZE, SIZE), WRIST: torch.rand(BATCH, 2, 3, SIZE, SIZE)}
+    tokens = encoders(frames)
+    assert tokens.shape == (BATCH, 2 * 2 * 9, 16) and encoders.token_count(2) == 36
+    # camera-major, then step: changing the wrist's second frame changes its 9 tokens only
+    changed = encoders({**frames, WRIST: torch.cat([frames[WRIST][:, :1], torch.rand(BATCH, 1, 3, SIZE, SIZE)], 1)})
+    assert torch.equal(changed[:, :27], tokens[:, :27]) and not torch.allclose(changed[:, 27:], tokens[:, 27:])
+    with pytest.raises(ValueError, match="tokens must be one of"):
+        ImageEncoderSettings(image_shape=(3, SIZE, SIZE), tokens="patches")
+    with pytest.raises(SettingError, match=r"image_tokens must be one of \['keypoints', 'feature_map'\]"):
+        camera_config(image_tokens="patches")
+    # the policy: one slot embedding per token, and it trains and acts
+    policy = camera_policy(image_tokens="feature_map", image_trunk_stages=3)
+    crop = policy.config.camera_encoder_settings()[0]
+    cells = crop.tokens_per_frame
+    assert cells > 1 and policy.model.observation_encoder.slot_embedding.shape[0] == (1 + 2 * cells) * 2
+    batch = with_frames(training_batch(panda))
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and policy.model.observation_encoder.camera_encoders.encoders[0].trunk[0].weight.grad.abs().sum() > 0
+    chunk = policy.eval().predict_action_chunk(observation_only(batch), generator=torch.Generator().manual_seed(1))
+    assert chunk.shape == (BATCH, policy.config.n_action_steps, 8) and torch.isfinite(chunk).all()
 
 
 @pytest.mark.parametrize("shared", [True, False])

@@ -21,7 +21,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_kadp.errors import SettingError
 from lerobot_kadp.feature_keys import POINTCLOUD_KEY
-from lerobot_kadp.policy.networks.image_encoder import RGB_CHANNELS, TRUNK_STAGES, ImageEncoderSettings
+from lerobot_kadp.policy.networks.image_encoder import IMAGE_TOKENS, RGB_CHANNELS, TRUNK_STAGES, ImageEncoderSettings
 from lerobot_kadp.policy.optimizer import KADPAdamWConfig
 from lerobot_kadp.kinematics.registry import (
     get_description,
@@ -210,6 +210,10 @@ class KADPConfig(PreTrainedConfig):
         image_keypoints: spatial-softmax keypoints per camera before the token projection.
         image_trunk_stages: residual stages of the ResNet-18 trunk kept: 4 (as published) or
             3 (no last stage: keypoints on a feature map twice as fine, a quarter of the weights).
+        image_tokens: ``keypoints`` (one token per camera and step: its spatial-softmax
+            keypoints, as LeRobot's diffusion policy reads images) or ``feature_map`` (one
+            token per cell of the trunk's feature map, as ACT reads them: 36 per camera and
+            step for 86 x 86 crops and a three-stage trunk).
 
     What it was trained on (written at training time from the dataset; checked when the policy
     is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
@@ -265,6 +269,7 @@ class KADPConfig(PreTrainedConfig):
     image_shared_encoder: bool = True
     image_keypoints: int = 32
     image_trunk_stages: int = 4
+    image_tokens: str = "keypoints"
 
     # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
     trained_tasks: tuple[str, ...] | None = None
@@ -434,6 +439,8 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"image_keypoints must be >= 1, got {self.image_keypoints}")
         if self.image_trunk_stages not in TRUNK_STAGES:
             raise SettingError(f"image_trunk_stages must be one of {list(TRUNK_STAGES)}, got {self.image_trunk_stages}")
+        if self.image_tokens not in IMAGE_TOKENS:
+            raise SettingError(f"image_tokens must be one of {list(IMAGE_TOKENS)}, got {self.image_tokens!r}")
 
     def _resolve_robot_description(self) -> None:
         """Read ``robot_file`` into ``robot_description``, and make that description known by name."""
@@ -690,7 +697,7 @@ class KADPConfig(PreTrainedConfig):
             settings.append(ImageEncoderSettings(
                 image_shape=shape, resize_shape=self.image_resize_shape, crop_shape=crop,
                 random_crop=self.image_crop_is_random, group_norm=self.image_use_group_norm,
-                keypoints=self.image_keypoints, trunk_stages=self.image_trunk_stages,
+                keypoints=self.image_keypoints, trunk_stages=self.image_trunk_stages, tokens=self.image_tokens,
             ))
         if self.image_shared_encoder and len({s.image_shape for s in settings}) > 1:
             shapes = {key: s.image_shape for key, s in zip(self.camera_keys, settings)}

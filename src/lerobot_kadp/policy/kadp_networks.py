@@ -33,10 +33,11 @@ logger = logging.getLogger(__name__)
 
 
 class KADPObservationEncoder(nn.Module):
-    """Observation -> tokens (B, L * T_o, cond_dim), per step one token of each source.
+    """Observation -> tokens (B, L * T_o, cond_dim): per step, the tokens of each source.
 
     The sources, in token order: the point cloud (when read), the arm state, then each
-    camera (``camera_keys``' order); L is their count (2 for a point-cloud policy).
+    camera (``camera_keys``' order); each gives one token per step but a camera read as a
+    feature map (one per cell); L is the tokens per step (2 for a point-cloud policy).
     Cross-attention is order-blind, so each token slot gets a learned embedding that says
     which step and which source it is.
 
@@ -62,8 +63,9 @@ class KADPObservationEncoder(nn.Module):
         self.state_encoder = nn.Sequential(
             nn.Linear(state_dim, cond_dim), nn.Mish(), nn.Linear(cond_dim, cond_dim), nn.LayerNorm(cond_dim)
         )
-        sources = int(pointcloud) + 1 + len(camera_keys)
-        self.slot_embedding = nn.Parameter(torch.zeros(sources * n_obs_steps, cond_dim))
+        camera_tokens = sum(settings.tokens_per_frame for settings in camera_settings)
+        slots = (int(pointcloud) + 1 + camera_tokens) * n_obs_steps
+        self.slot_embedding = nn.Parameter(torch.zeros(slots, cond_dim))
         nn.init.normal_(self.slot_embedding, std=0.02)
         self.camera_encoders = (
             CameraEncoders(tuple(camera_keys), tuple(camera_settings), cond_dim, shared_image_encoder)

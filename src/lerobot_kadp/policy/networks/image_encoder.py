@@ -37,6 +37,11 @@ TRUNK_STAGES = (3, 4)
 """How many residual stages a trunk may keep: all four (ResNet-18 as published), or three
 (no layer4: a feature map twice as fine, 256 channels, a quarter of the weights)."""
 
+IMAGE_TOKENS = ("keypoints", "feature_map")
+"""What a camera frame becomes: one token of its spatial-softmax keypoints (Diffusion Policy's
+reader), or one token per cell of the trunk's feature map (ACT's reader: what is where, not only
+where; the token slots' learned embeddings say which cell)."""
+
 TRUNK_DOWNSAMPLING = ((7, 2, 3), (3, 2, 1), (3, 2, 1), (3, 2, 1), (3, 2, 1))
 """(kernel, stride, padding) of ResNet-18's strided layers, in order: conv1, the max-pool, and the
 first convolution of layer2, layer3, layer4 (their 1x1 shortcuts give the same size)."""
@@ -69,6 +74,7 @@ class ImageEncoderSettings:
         group_norm: replace the trunk's BatchNorm by GroupNorm.
         keypoints: spatial-softmax keypoints (each gives an (x, y) in [-1, 1]).
         trunk_stages: residual stages of ResNet-18 kept, one of :data:`TRUNK_STAGES`.
+        tokens: one of :data:`IMAGE_TOKENS`.
     """
 
     image_shape: tuple[int, int, int]
@@ -78,6 +84,7 @@ class ImageEncoderSettings:
     group_norm: bool = True
     keypoints: int = 32
     trunk_stages: int = 4
+    tokens: str = "keypoints"
 
     def __post_init__(self) -> None:
         if len(self.image_shape) != 3 or self.image_shape[0] != RGB_CHANNELS or min(self.image_shape) < 1:
@@ -94,6 +101,8 @@ class ImageEncoderSettings:
             raise ValueError(f"keypoints must be >= 1, got {self.keypoints}")
         if self.trunk_stages not in TRUNK_STAGES:
             raise ValueError(f"trunk_stages must be one of {TRUNK_STAGES}, got {self.trunk_stages}")
+        if self.tokens not in IMAGE_TOKENS:
+            raise ValueError(f"tokens must be one of {IMAGE_TOKENS}, got {self.tokens!r}")
         smallest = min_trunk_input(self.trunk_stages)
         if min(self.trunk_input_shape) < smallest:
             raise ValueError(
@@ -118,6 +127,12 @@ class ImageEncoderSettings:
         height, width = self.trunk_input_shape
         stages = self.trunk_stages
         return STAGE_CHANNELS[stages - 1], trunk_feature_size(height, stages), trunk_feature_size(width, stages)
+
+    @property
+    def tokens_per_frame(self) -> int:
+        """Tokens one frame gives: 1 (keypoints), or the feature map's cells."""
+        _, height, width = self.feature_shape
+        return 1 if self.tokens == "keypoints" else height * width
 
 
 def _batch_norm_to_group_norm(module: nn.Module) -> nn.Module:
@@ -181,10 +196,10 @@ def centre_crops(images: Tensor, size: tuple[int, int]) -> Tensor:
 
 
 class ImageEncoder(nn.Module):
-    """(..., 3, H, W) frames of one camera -> (..., out_dim) tokens.
+    """(..., 3, H, W) frames of one camera -> (..., tokens_per_frame, out_dim) tokens.
 
     Args:
-        settings: the frames' shape and the resize / crop / normalisation options.
+        settings: the frames' shape, the resize / crop / normalisation options and the kind of tokens.
         out_dim: the token width (the U-Net's conditioning width).
 
     Raises:
@@ -196,8 +211,11 @@ class ImageEncoder(nn.Module):
         super().__init__()
         self.settings = settings
         self.trunk = resnet18_trunk(settings.group_norm, settings.trunk_stages)
-        self.keypoints = SpatialSoftmaxKeypoints(settings.feature_shape, settings.keypoints)
-        self.project = nn.Sequential(nn.Linear(2 * settings.keypoints, out_dim), nn.LayerNorm(out_dim))
+        if settings.tokens == "keypoints":
+            self.keypoints = SpatialSoftmaxKeypoints(settings.feature_shape, settings.keypoints)
+            self.project = nn.Sequential(nn.Linear(2 * settings.keypoints, out_dim), nn.LayerNorm(out_dim))
+        else:  # one token per feature-map cell
+            self.project = nn.Sequential(nn.Linear(settings.feature_shape[0], out_dim), nn.LayerNorm(out_dim))
         self.out_dim = out_dim
 
     def prepare(self, images: Tensor) -> Tensor:
@@ -221,13 +239,16 @@ class ImageEncoder(nn.Module):
             raise ValueError(f"camera frames must be floating point (LeRobot's [0, 1] channels-first layout), "
                              f"got {images.dtype}; divide uint8 frames by 255")
         leading = images.shape[:-3]
-        frames = self.prepare(images.reshape(-1, *expected))
-        keypoints = self.keypoints(self.trunk(frames))  # (N, K, 2)
-        return self.project(keypoints.flatten(start_dim=1)).reshape(*leading, self.out_dim)
+        features = self.trunk(self.prepare(images.reshape(-1, *expected)))  # (N, C, h, w)
+        if self.settings.tokens == "keypoints":
+            tokens = self.project(self.keypoints(features).flatten(start_dim=1))[:, None]  # (N, 1, D)
+        else:
+            tokens = self.project(features.flatten(start_dim=2).transpose(1, 2))  # (N, h * w, D)
+        return tokens.reshape(*leading, self.settings.tokens_per_frame, self.out_dim)
 
 
 class CameraEncoders(nn.Module):
-    """Frames of several cameras -> one token per camera and observation step.
+    """Frames of several cameras -> each camera's tokens per observation step.
 
     Args:
         camera_keys: the batch keys of the cameras, in token order (``observation.images.<name>``).
@@ -235,8 +256,8 @@ class CameraEncoders(nn.Module):
         out_dim: the token width.
         shared: one encoder reads every camera (their settings must then be equal); else one each.
 
-    ``forward`` takes ``{key: (B, T, 3, H, W)}`` and returns ``(B, len(camera_keys) * T, out_dim)``,
-    camera-major: all steps of the first camera, then of the next.
+    ``forward`` takes ``{key: (B, T, 3, H, W)}`` and returns ``(B, token_count(T), out_dim)``,
+    camera-major: all steps of the first camera (each step's tokens together), then of the next.
     """
 
     def __init__(
@@ -256,6 +277,11 @@ class CameraEncoders(nn.Module):
         self.encoders = nn.ModuleList(
             [ImageEncoder(settings[0], out_dim)] if shared else [ImageEncoder(s, out_dim) for s in settings]
         )
+        self.tokens_per_frame = tuple(s.tokens_per_frame for s in settings)
+
+    def token_count(self, steps: int) -> int:
+        """Tokens of ``steps`` observation steps of every camera."""
+        return steps * sum(self.tokens_per_frame)
 
     def forward(self, images: dict[str, Tensor]) -> Tensor:
         missing = [key for key in self.camera_keys if key not in images]
@@ -265,6 +291,6 @@ class CameraEncoders(nn.Module):
         frames = [images[key] for key in self.camera_keys]
         if self.shared:  # one pass of the trunk over every camera's frames
             batch, steps = frames[0].shape[:2]
-            tokens = self.encoders[0](torch.stack(frames, dim=1))  # (B, cameras, T, D)
-            return tokens.reshape(batch, len(frames) * steps, -1)
-        return torch.cat([encoder(frame) for encoder, frame in zip(self.encoders, frames)], dim=1)
+            tokens = self.encoders[0](torch.stack(frames, dim=1))  # (B, cameras, T, tokens per frame, D)
+            return tokens.reshape(batch, self.token_count(steps), -1)
+        return torch.cat([encoder(frame).flatten(1, 2) for encoder, frame in zip(self.encoders, frames)], dim=1)
