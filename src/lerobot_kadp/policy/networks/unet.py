@@ -34,25 +34,37 @@ class MatmulConv1d(nn.Conv1d):
     channels wide; for its wide layers PyTorch's CPU convolution measured 2-3x slower than
     the equivalent GEMM (256 channels over 2 steps, forward and backward, at batch 1 and
     16); for the narrow ones the GEMM is about even at batch 16 and a few microseconds
-    slower at batch 1. The whole U-Net runs faster this way, in training and in sampling. Parameters, initialisation and results are ``nn.Conv1d``'s,
-    so checkpoints do not depend on which computes them; other devices use the native
-    kernel.
+    slower at batch 1. Parameters, initialisation and results are ``nn.Conv1d``'s, so
+    checkpoints do not depend on which computes them; other devices and settings use the
+    native kernel.
+
+    ``forward`` keeps ``nn.Conv1d``'s (B, C, T) contract; the U-Net calls
+    :meth:`forward_time_major`, on (B, T, C), where the unfolded windows are already in the
+    weight's (C, K) order and the product needs no transposition on either side.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if (
-            x.device.type != "cpu" or x.ndim != 3 or self.groups != 1 or self.dilation != (1,)
-            or self.padding_mode != "zeros" or isinstance(self.padding, str)
-        ):
+        if not self._computes_as_matmul(x):
             return super().forward(x)
-        batch, channels, _ = x.shape
-        (kernel,), (stride,), (padding,) = self.kernel_size, self.stride, self.padding
-        windows = F.pad(x, (padding, padding)).unfold(2, kernel, stride)  # (B, C, T_out, K)
-        steps = windows.shape[2]
-        columns = windows.permute(0, 2, 1, 3).reshape(batch * steps, channels * kernel)
-        out = F.linear(columns, self.weight.reshape(self.out_channels, channels * kernel), self.bias)
-        return out.view(batch, steps, self.out_channels).transpose(1, 2)
+        return self.forward_time_major(x.transpose(1, 2)).transpose(1, 2)
 
+    def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, C_in) -> (B, T_out, C_out): the same convolution, time before channels."""
+        if not self._computes_as_matmul(x):
+            return super().forward(x.transpose(1, 2)).transpose(1, 2)
+        batch, _, channels = x.shape
+        (kernel,), (stride,), (padding,) = self.kernel_size, self.stride, self.padding
+        weight = self.weight.reshape(self.out_channels, channels * kernel)
+        if kernel == 1 and stride == 1 and padding == 0:
+            return F.linear(x, weight, self.bias)
+        windows = F.pad(x, (0, 0, padding, padding)).unfold(1, kernel, stride)  # (B, T_out, C, K)
+        return F.linear(windows.reshape(batch, windows.shape[1], channels * kernel), weight, self.bias)
+
+    def _computes_as_matmul(self, x: torch.Tensor) -> bool:
+        return (
+            x.device.type == "cpu" and x.ndim == 3 and self.groups == 1 and self.dilation == (1,)
+            and self.padding_mode == "zeros" and not isinstance(self.padding, str)
+        )
 
 
 class MatmulConvTranspose1d(nn.ConvTranspose1d):
@@ -64,29 +76,60 @@ class MatmulConvTranspose1d(nn.ConvTranspose1d):
     step is multiplied by the whole kernel at once, and ``F.fold`` adds each product into
     the output steps it reaches. Parameters, initialisation and results are
     ``nn.ConvTranspose1d``'s (up to the order of float sums); other devices and settings use
-    the native kernel.
+    the native kernel. ``forward`` keeps the (B, C, T) contract, :meth:`forward_time_major`
+    reads and returns (B, T, C).
     """
 
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
-        if (
-            x.device.type != "cpu" or x.ndim != 3 or self.groups != 1 or self.dilation != (1,)
-            or self.padding_mode != "zeros" or output_size is not None
-        ):
+        if output_size is not None or not self._computes_as_matmul(x):
             return super().forward(x, output_size)
-        batch, channels, steps = x.shape
-        (kernel,), (stride,), (padding,), (extra,) = self.kernel_size, self.stride, self.padding, self.output_padding
-        products = F.linear(x.transpose(1, 2).reshape(batch * steps, channels), self.weight.reshape(channels, -1).t())
-        columns = products.view(batch, steps, -1).transpose(1, 2)  # (B, C_out * K, T), K fastest
-        full = (steps - 1) * stride + kernel + extra
-        out = F.fold(columns, (1, full), (1, kernel), stride=(1, stride)).squeeze(2)[..., padding : full - padding]
-        return out if self.bias is None else out + self.bias[:, None]
+        return self.forward_time_major(x.transpose(1, 2)).transpose(1, 2)
 
-def _conv_block(channels_in: int, channels_out: int, kernel: int, groups: int) -> nn.Sequential:
-    return nn.Sequential(
-        MatmulConv1d(channels_in, channels_out, kernel, padding=kernel // 2),
-        nn.GroupNorm(groups, channels_out),
-        nn.Mish(),
-    )
+    def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, C_in) -> (B, T_out, C_out): the same transposed convolution, time before channels."""
+        if not self._computes_as_matmul(x):
+            return super().forward(x.transpose(1, 2)).transpose(1, 2)
+        _, steps, channels = x.shape
+        (kernel,), (stride,), (padding,), (extra,) = self.kernel_size, self.stride, self.padding, self.output_padding
+        products = F.linear(x, self.weight.reshape(channels, -1).t())  # (B, T, C_out * K), K fastest
+        full = (steps - 1) * stride + kernel + extra
+        out = F.fold(products.transpose(1, 2), (1, full), (1, kernel), stride=(1, stride)).squeeze(2)
+        out = out[..., padding : full - padding].transpose(1, 2)
+        return out if self.bias is None else out + self.bias
+
+    def _computes_as_matmul(self, x: torch.Tensor) -> bool:
+        return (
+            x.device.type == "cpu" and x.ndim == 3 and self.groups == 1 and self.dilation == (1,)
+            and self.padding_mode == "zeros"
+        )
+
+
+def group_norm_time_major(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
+    """``norm`` over the channels of a (B, T, C) tensor, returned as a contiguous (B, T, C).
+
+    PyTorch's CPU group norm is fastest, forward and backward, on a contiguous (B, C, T)
+    input; the two small copies cost less than its channels-last path (measured about 2x
+    slower in backward), and a contiguous result keeps the Mish after it vectorised (a
+    transposed view made its backward about 7x slower).
+    """
+    normed = F.group_norm(x.transpose(1, 2).contiguous(), norm.num_groups, norm.weight, norm.bias, norm.eps)
+    return normed.transpose(1, 2).contiguous()
+
+
+class ConvGroupNormMish(nn.Sequential):
+    """Convolution, group norm and Mish over (B, T, C) activations (keys ``0.``, ``1.``, ``2.``)."""
+
+    def __init__(self, channels_in: int, channels_out: int, kernel: int, groups: int) -> None:
+        super().__init__(
+            MatmulConv1d(channels_in, channels_out, kernel, padding=kernel // 2),
+            nn.GroupNorm(groups, channels_out),
+            nn.Mish(),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, C_in) -> (B, T, C_out)."""
+        conv, norm, activation = self
+        return activation(group_norm_time_major(norm, conv.forward_time_major(x)))
 
 
 class CrossAttention(nn.Module):
@@ -140,24 +183,28 @@ class CrossAttention(nn.Module):
 
 
 class CrossAttentionResidualBlock(nn.Module):
-    """Two convolutions, the step embedding added in between, then cross-attention."""
+    """Two convolutions, the step embedding added in between, then cross-attention.
+
+    Activations are (B, T, C) throughout: the convolutions, the norms and the attention all
+    read them in that layout, so no block transposes its features.
+    """
 
     def __init__(self, channels_in: int, channels_out: int, cond_dim: int, step_dim: int,
                  kernel: int = 5, groups: int = 8, heads: int = 4) -> None:
         super().__init__()
-        self.first = _conv_block(channels_in, channels_out, kernel, groups)
-        self.second = _conv_block(channels_out, channels_out, kernel, groups)
+        self.first = ConvGroupNormMish(channels_in, channels_out, kernel, groups)
+        self.second = ConvGroupNormMish(channels_out, channels_out, kernel, groups)
         self.step = nn.Sequential(nn.Mish(), nn.Linear(step_dim, channels_out))
         self.norm = nn.LayerNorm(channels_out)
         self.attention = CrossAttention(channels_out, cond_dim, heads)
         self.skip = MatmulConv1d(channels_in, channels_out, 1) if channels_in != channels_out else nn.Identity()
 
     def forward(self, x: torch.Tensor, step: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
-        h = self.first(x) + self.step(step)[..., None]
+        """x (B, T, C_in), step (B, step_dim), tokens (B, L, cond_dim) -> (B, T, C_out)."""
+        h = self.first(x) + self.step(step)[:, None, :]
         h = self.second(h)
-        query = self.norm(h.transpose(1, 2))
-        h = h + self.attention(query, tokens).transpose(1, 2)
-        return h + self.skip(x)
+        h = h + self.attention(self.norm(h), tokens)
+        return h + (x if isinstance(self.skip, nn.Identity) else self.skip.forward_time_major(x))
 
 
 class CrossAttentionUNet1D(nn.Module):
@@ -191,7 +238,7 @@ class CrossAttentionUNet1D(nn.Module):
                 block(2 * c_in, c_out), block(c_out, c_out),
                 MatmulConvTranspose1d(c_out, c_out, 4, stride=2, padding=1),
             ]))
-        self.head = nn.Sequential(_conv_block(down_dims[0], down_dims[0], kernel, groups),
+        self.head = nn.Sequential(ConvGroupNormMish(down_dims[0], down_dims[0], kernel, groups),
                                   MatmulConv1d(down_dims[0], action_dim, 1))
         self.downsampling = 2 ** (len(down_dims) - 1)
 
@@ -199,16 +246,17 @@ class CrossAttentionUNet1D(nn.Module):
         if sample.shape[1] % self.downsampling:
             raise ValueError(f"horizon {sample.shape[1]} must be divisible by {self.downsampling}")
         step = self.step_embedding(timesteps)
-        x = sample.transpose(1, 2)
+        x = sample  # (B, T, C) from here to the head: time before channels
         skips = []
         for first, second, downsample in self.down:
             x = second(first(x, step, tokens), step, tokens)
             skips.append(x)
-            x = downsample(x)
+            x = x if isinstance(downsample, nn.Identity) else downsample.forward_time_major(x)
         for block in self.middle:
             x = block(x, step, tokens)
         for first, second, upsample in self.up:
-            x = torch.cat([x, skips.pop()], dim=1)
+            x = torch.cat([x, skips.pop()], dim=-1)
             x = second(first(x, step, tokens), step, tokens)
-            x = upsample(x)
-        return self.head(x).transpose(1, 2)
+            x = upsample.forward_time_major(x)
+        features, out = self.head
+        return out.forward_time_major(features(x))
