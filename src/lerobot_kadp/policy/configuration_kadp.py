@@ -195,7 +195,7 @@ class KADPConfig(PreTrainedConfig):
             cloud, its cameras, or both when it has both; ``pointcloud``, ``cameras`` or
             ``both`` insist on one (an error names what the dataset has instead). Each
             observation step gives one state token, one cloud token when a cloud is read,
-            and one token per camera.
+            and each camera's tokens (one, or one per feature-map cell: ``image_tokens``).
         cameras: the names of the cameras read (``front`` for ``observation.images.front``),
             in token order; unset, every RGB camera of the dataset.
         image_resize_shape: (height, width) frames are resized to before cropping; unset,

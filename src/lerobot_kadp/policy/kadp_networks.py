@@ -3,7 +3,7 @@
 The LeRobot policy (:mod:`lerobot_kadp.policy.modeling_kadp`) handles LeRobot's API (batches,
 observation queues, safety, metrics); everything with weights lives here, as in LeRobot's
 own ``DiffusionModel``: the observation encoder (per observation step one state token, one
-point-cloud token when the cloud is read, one token per camera), the conditional U-Net,
+point-cloud token when the cloud is read, each camera's tokens), the conditional U-Net,
 their exponential moving averages and the IK-MLP of the constrained forward process. EMA, the optimizer's parameters and the traced
 inference therefore all see one module, and the diffusion itself is the action space's
 (:mod:`lerobot_kadp.policy.action_spaces`).
