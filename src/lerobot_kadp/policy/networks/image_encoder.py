@@ -7,7 +7,8 @@ with ``weights=None``: no pretrained weights are downloaded), BatchNorm replaced
 GroupNorm (batch statistics are unreliable at the small batches diffusion policies train
 with, and an exponential moving average of the weights averages no running statistics),
 spatial-softmax keypoints (where each learned feature is, rather than how much of it), then
-a linear layer to the token width of the cross-attention U-Net. Frames may be resized and
+a linear layer to the token width of the cross-attention U-Net. Alternatively each cell of the
+feature map becomes a token of its own, as ACT reads frames. Frames may be resized and
 cropped first: a random crop while training (the usual augmentation of these policies), a
 centre crop of the same size at inference.
 
