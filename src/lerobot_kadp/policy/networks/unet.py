@@ -27,6 +27,15 @@ class SinusoidalEmbedding(nn.Module):
         return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+def _computes_as_matmul(conv: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> bool:
+    """Whether the matrix-product form applies: a 3-D CPU input, no groups, no dilation, zero padding
+    given as numbers (other cases run torch's own kernel)."""
+    return (
+        x.device.type == "cpu" and x.ndim == 3 and conv.groups == 1 and conv.dilation == (1,)
+        and conv.padding_mode == "zeros" and not isinstance(conv.padding, str)
+    )
+
+
 class MatmulConv1d(nn.Conv1d):
     """``nn.Conv1d`` computed on the CPU as one matrix product of the unfolded input.
 
@@ -44,13 +53,13 @@ class MatmulConv1d(nn.Conv1d):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not self._computes_as_matmul(x):
+        if not _computes_as_matmul(self, x):
             return super().forward(x)
         return self.forward_time_major(x.transpose(1, 2)).transpose(1, 2)
 
     def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, C_in) -> (B, T_out, C_out): the same convolution, time before channels."""
-        if not self._computes_as_matmul(x):
+        if not _computes_as_matmul(self, x):
             return super().forward(x.transpose(1, 2)).transpose(1, 2)
         batch, _, channels = x.shape
         (kernel,), (stride,), (padding,) = self.kernel_size, self.stride, self.padding
@@ -59,12 +68,6 @@ class MatmulConv1d(nn.Conv1d):
             return F.linear(x, weight, self.bias)
         windows = F.pad(x, (0, 0, padding, padding)).unfold(1, kernel, stride)  # (B, T_out, C, K)
         return F.linear(windows.reshape(batch, windows.shape[1], channels * kernel), weight, self.bias)
-
-    def _computes_as_matmul(self, x: torch.Tensor) -> bool:
-        return (
-            x.device.type == "cpu" and x.ndim == 3 and self.groups == 1 and self.dilation == (1,)
-            and self.padding_mode == "zeros" and not isinstance(self.padding, str)
-        )
 
 
 class MatmulConvTranspose1d(nn.ConvTranspose1d):
@@ -81,13 +84,13 @@ class MatmulConvTranspose1d(nn.ConvTranspose1d):
     """
 
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
-        if output_size is not None or not self._computes_as_matmul(x):
+        if output_size is not None or not _computes_as_matmul(self, x):
             return super().forward(x, output_size)
         return self.forward_time_major(x.transpose(1, 2)).transpose(1, 2)
 
     def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, C_in) -> (B, T_out, C_out): the same transposed convolution, time before channels."""
-        if not self._computes_as_matmul(x):
+        if not _computes_as_matmul(self, x):
             return super().forward(x.transpose(1, 2)).transpose(1, 2)
         _, steps, channels = x.shape
         (kernel,), (stride,), (padding,), (extra,) = self.kernel_size, self.stride, self.padding, self.output_padding
@@ -96,12 +99,6 @@ class MatmulConvTranspose1d(nn.ConvTranspose1d):
         out = F.fold(products.transpose(1, 2), (1, full), (1, kernel), stride=(1, stride)).squeeze(2)
         out = out[..., padding : full - padding].transpose(1, 2)
         return out if self.bias is None else out + self.bias
-
-    def _computes_as_matmul(self, x: torch.Tensor) -> bool:
-        return (
-            x.device.type == "cpu" and x.ndim == 3 and self.groups == 1 and self.dilation == (1,)
-            and self.padding_mode == "zeros"
-        )
 
 
 def group_norm_time_major(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
