@@ -170,6 +170,9 @@ class KADPConfig(PreTrainedConfig):
         encoder_points: the point cloud is thinned to this many points by farthest point
             sampling inside the policy before encoding (0: use every point). The ``cpu``
             preset reads 256 of the recorded cloud, the ``paper`` preset all of it.
+        optimizer_lr_backbone: peak learning rate of the camera encoders' ResNet-18 trunks;
+            unset, ``optimizer_lr`` like every other weight (the option ACT's config names
+            the same way). The cosine schedule scales both rates alike.
         scheduler_name / scheduler_warmup_steps: learning-rate schedule over the run's
             ``--steps`` (a diffusers schedule name; DP3's cosine with 500 warm-up steps by
             default, ``constant`` for none).
@@ -288,6 +291,7 @@ class KADPConfig(PreTrainedConfig):
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=_default_normalization)
 
     optimizer_lr: float = 1e-4
+    optimizer_lr_backbone: float | None = None
     optimizer_betas: tuple[float, float] = (0.95, 0.999)
     optimizer_eps: float = 1e-8
     optimizer_weight_decay: float = 1e-6
@@ -402,6 +406,10 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"intermediate_ik_iterations must be >= 0 (0: no cap), got {self.intermediate_ik_iterations}")
         if self.ema_update_every < 1:
             raise SettingError(f"ema_update_every must be >= 1, got {self.ema_update_every}")
+        if self.optimizer_lr_backbone is not None and not 0 < self.optimizer_lr_backbone < float("inf"):
+            raise SettingError(
+                f"optimizer_lr_backbone must be a learning rate > 0 (unset: optimizer_lr), got {self.optimizer_lr_backbone}"
+            )
         if not 0.0 <= self.ema_max_decay < 1.0 or not self.ema_power > 0:
             raise SettingError(
                 f"ema_max_decay must be in [0, 1) and ema_power > 0, got {self.ema_max_decay} and {self.ema_power}"

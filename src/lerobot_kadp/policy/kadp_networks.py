@@ -136,9 +136,19 @@ class KADPModel(nn.Module):
         space = self.action_space
         return isinstance(space, NodeSpace) and space.constrained and self.config.forward_map == "mlp"
 
-    def optim_parameters(self) -> list[nn.Parameter]:
-        """Everything but the frozen IK-MLP and the weight averages."""
-        return [p for name, p in self.named_parameters() if not name.startswith(("ik_mlp.", "ema_"))]
+    def optim_parameters(self) -> list[nn.Parameter] | list[dict]:
+        """Everything but the frozen IK-MLP and the weight averages: one list, or, when
+        ``optimizer_lr_backbone`` is set, two parameter groups (every other weight; the
+        camera trunks at that rate)."""
+        trained = [(name, p) for name, p in self.named_parameters() if not name.startswith(("ik_mlp.", "ema_"))]
+        backbone_lr = self.config.optimizer_lr_backbone
+        if backbone_lr is None:
+            return [p for _, p in trained]
+        is_trunk = [name.startswith("observation_encoder.camera_encoders.") and ".trunk." in name for name, _ in trained]
+        return [
+            {"params": [p for (_, p), trunk in zip(trained, is_trunk) if not trunk]},
+            {"params": [p for (_, p), trunk in zip(trained, is_trunk) if trunk], "lr": backbone_lr},
+        ]
 
     # ------------------------------------------------------------------ EMA
     @torch.no_grad()

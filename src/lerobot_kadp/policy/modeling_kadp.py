@@ -151,8 +151,9 @@ class KADPPolicy(PreTrainedPolicy):
             metrics.log_and_clear(f"{self.name} ({self.config.action_space})")
         return super().train(mode)
 
-    def get_optim_params(self) -> list[nn.Parameter]:
-        """Everything but the frozen IK-MLP and the weight averages."""
+    def get_optim_params(self) -> list[nn.Parameter] | list[dict]:
+        """Everything but the frozen IK-MLP and the weight averages (two parameter groups
+        when ``optimizer_lr_backbone`` is set)."""
         return self.model.optim_parameters()
 
     def update(self) -> None:
