@@ -172,7 +172,7 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     bad = [flag for flag in args.policy_arg if not flag.startswith("--policy.")]
     if bad:
         parser.error(f"--policy-arg takes lerobot-train policy flags of the form --policy.NAME=VALUE, got {bad}")
-    if any(flag.startswith("--policy.optimizer_lr") for flag in args.policy_arg):
+    if any(flag.split("=", 1)[0] == "--policy.optimizer_lr" for flag in args.policy_arg):
         parser.error("set the learning rate with --lr, not --policy-arg=--policy.optimizer_lr")
     if args.task not in RECIPES:
         parser.error(f"unknown task {args.task!r}; known: {sorted(RECIPES)}")
