@@ -226,6 +226,7 @@ def test_a_shared_encoder_needs_one_frame_shape():
         ({"cameras": ["observation.images.front"]}, r"observation\.images\.<name>"),
         ({"image_crop_ratio": 0.0}, r"image_crop_ratio must be in \(0, 1\]"),
         ({"image_resize_shape": [0, 64]}, "image_resize_shape must be"),
+        ({"optimizer_lr_backbone": 0.0}, "optimizer_lr_backbone must be a learning rate > 0"),
     ],
 )
 def test_bad_image_settings_are_refused_when_the_config_is_made(overrides, message):
@@ -318,6 +319,31 @@ def test_select_action_queues_single_frames(panda):
         actions.append(policy.select_action(single))
     assert all(action.shape == (BATCH, 8) for action in actions)
     assert len(policy._queues[FRONT]) == policy.config.n_obs_steps
+
+
+def test_the_camera_trunks_train_at_their_own_rate_when_it_is_set(panda):
+    policy = camera_policy(optimizer_lr=1e-3)
+    trunk_names = {name for name, _ in policy.model.named_parameters() if ".trunk." in name and not name.startswith("ema_")}
+    assert trunk_names, "the camera encoders have a trunk"
+    assert all(isinstance(p, nn.Parameter) for p in policy.get_optim_params()), "unset: one list, as before"
+
+    policy.config.optimizer_lr_backbone = 1e-5
+    rest, trunks = policy.get_optim_params()
+    by_id = {id(p): name for name, p in policy.model.named_parameters()}
+    assert {by_id[id(p)] for p in trunks["params"]} == trunk_names
+    assert not trunk_names & {by_id[id(p)] for p in rest["params"]}
+    optimizer = policy.config.get_optimizer_preset().build([rest, trunks])
+    assert [group["lr"] for group in optimizer.param_groups] == [1e-3, 1e-5]
+
+    before = {name: p.detach().clone() for name, p in policy.model.named_parameters()}
+    loss, _ = policy.forward(with_frames(training_batch(panda)))
+    loss.backward()
+    optimizer.step()
+    # Adam's first step moves each weight by about its rate, whatever the gradient's size.
+    moved = {name: (p.detach() - before[name]).abs().max().item() for name, p in policy.model.named_parameters()}
+    first_conv = next(name for name in sorted(trunk_names) if name.endswith("trunk.0.weight"))
+    assert 0 < moved[first_conv] <= 1.01e-5
+    assert max(moved[name] for name in by_id.values() if name.startswith("unet.")) > 1e-4
 
 
 def test_saved_and_loaded_camera_policy_gives_identical_actions(tmp_path, panda):
