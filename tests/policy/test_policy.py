@@ -611,6 +611,21 @@ def test_hub_upload_folder_holds_everything_from_pretrained_needs(tmp_path, monk
     assert [type(step).__name__ for step in loaded_post.steps] == [type(step).__name__ for step in postprocessor.steps]
 
 
+@pytest.mark.parametrize("backbone_lr", [None, 1e-5])
+def test_the_model_card_gives_the_learning_rates_the_policy_trained_at(backbone_lr):
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from lerobot_kadp.policy.model_card import kadp_model_card
+
+    config = KADPConfig(device="cpu", optimizer_lr=1e-3, optimizer_lr_backbone=backbone_lr, **features())
+    train_config = TrainPipelineConfig(dataset=DatasetConfig(repo_id="local/kadp_demos"), policy=config, steps=3000,
+                                       batch_size=8, seed=1001)
+    card = str(kadp_model_card(config, train_config))
+    trunks = "" if backbone_lr is None else " (camera trunks 1e-05)"
+    assert f"3000 steps of batch 8 at learning rate 0.001{trunks}, seed 1001" in card
+
+
 def test_traced_sampling_gives_the_eager_chunk_and_leaves_the_state_dict_alone(panda):
     traced, eager = make_policy(), make_policy(traced_inference=False)
     traced.eval(), eager.eval()

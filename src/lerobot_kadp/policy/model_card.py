@@ -51,7 +51,10 @@ def kadp_model_card(config: Any, train_config: Any | None = None, dataset_repo_i
     training = "-"
     if train_config is not None:
         training = (f"{train_config.steps} steps of batch {train_config.batch_size} at learning rate "
-                    f"{config.optimizer_lr:g}, seed {train_config.seed}")
+                    f"{config.optimizer_lr:g}")
+        if config.optimizer_lr_backbone is not None:
+            training += f" (camera trunks {config.optimizer_lr_backbone:g})"
+        training += f", seed {train_config.seed}"
     dataset = dataset_repo_id or getattr(getattr(train_config, "dataset", None), "repo_id", None) or "-"
     variant = VARIANT_NAMES.get(config.action_space, config.action_space)
     card_data = ModelCardData(
