@@ -60,26 +60,6 @@ def test_point_encoder_trains_through_its_winning_points_with_every_points_value
         torch.testing.assert_close(encoder(points), features.detach(), atol=1e-6, rtol=1e-6)
 
 
-@pytest.mark.parametrize("clouds", [1, 5, 11])
-def test_the_sliced_max_pool_gives_what_one_pass_over_every_point_gives(clouds, monkeypatch):
-    """Without autograd the clouds are pooled in slices (whole clouds each, the last one short),
-    with in-place ReLUs; values and winners are those of one plain pass."""
-    from lerobot_kadp.policy.networks import point_encoder
-
-    monkeypatch.setattr(point_encoder, "MAX_POOL_SLICE_POINTS", 2 * 30)  # two clouds a slice
-    torch.manual_seed(3)
-    encoder = PointCloudEncoder(hidden_dims=(16, 32, 48), out_dim=8)
-    points = torch.randn(clouds, 30, 3)
-    sliced = encoder._max_over_points(points)
-    with torch.no_grad():
-        whole = encoder._point_features(points).max(dim=-2)
-    assert sliced.values.shape == (clouds, 48)
-    torch.testing.assert_close(sliced.values, whole.values, rtol=0, atol=1e-6)
-    assert torch.equal(sliced.indices, whole.indices)
-    with torch.no_grad():
-        torch.testing.assert_close(encoder(points), encoder.project(encoder.per_point(points).max(dim=-2).values))
-
-
 def test_unet_shapes_and_conditioning_matters():
     torch.manual_seed(0)
     net = CrossAttentionUNet1D(action_dim=25, cond_dim=32, down_dims=(32, 64, 128))

@@ -17,12 +17,6 @@ from lerobot_kadp.geometry.point_sampling import farthest_point_indices
 ENCODER_TREE_HEIGHT = 3
 """fpsample's tree height for the policy's own thinning; the checkpoints were trained with it."""
 
-MAX_POOL_SLICE_POINTS = 1024
-"""Points per slice of the max-pool run without autograd: a slice's layer outputs (at most
-1024 x 256 floats, 1 MiB) stay in cache and their buffers are reused, where a training
-batch's 8192 points in one pass write 8 MiB per layer to fresh memory (figures:
-``docs/results/latency.md``)."""
-
 
 def farthest_point_subsample(points: torch.Tensor, count: int) -> torch.Tensor:
     """(..., P, 3) -> (..., count, 3) by farthest point sampling, starting from point 0.
@@ -73,31 +67,15 @@ class PointCloudEncoder(nn.Module):
         wants_gradient = torch.is_grad_enabled() and (
             points.requires_grad or any(p.requires_grad for p in self.per_point.parameters())
         )
-        if wants_gradient:
-            pooled = self._pooled_through_winners(points)
-        else:
-            *lead, count, _ = points.shape
-            pooled = self._max_over_points(points.reshape(-1, count, 3)).values.reshape(*lead, -1)
+        pooled = self._pooled_through_winners(points) if wants_gradient else self._point_features(points).max(dim=-2).values
         return self.project(self.per_point[-1](pooled))
 
-    def _point_features(self, points: torch.Tensor, relu_in_place: bool = False) -> torch.Tensor:
-        """(..., P, 3) -> (..., P, C): the per-point MLP without its last ReLU (its inner ReLUs
-        overwrite their inputs when ``relu_in_place``: only where no autograd records them)."""
+    def _point_features(self, points: torch.Tensor) -> torch.Tensor:
+        """(..., P, 3) -> (..., P, C): the per-point MLP without its last ReLU."""
         *features, _last_relu = self.per_point
         for layer in features:
-            points = points.relu_() if relu_in_place and isinstance(layer, nn.ReLU) else layer(points)
+            points = layer(points)
         return points
-
-    @torch.no_grad()
-    def _max_over_points(self, clouds: torch.Tensor) -> torch.return_types.max:
-        """(N, P, 3) -> the max over the point axis of :meth:`_point_features`, values and
-        indices (N, C) each, without autograd: the clouds run in slices of about
-        :data:`MAX_POOL_SLICE_POINTS` points (each cloud whole), which gives what one pass does."""
-        clouds_per_slice = max(1, MAX_POOL_SLICE_POINTS // max(1, clouds.shape[1]))
-        if clouds.shape[0] <= clouds_per_slice:
-            return self._point_features(clouds, relu_in_place=True).max(dim=-2)
-        slices = [self._point_features(part, relu_in_place=True).max(dim=-2) for part in clouds.split(clouds_per_slice)]
-        return torch.return_types.max((torch.cat([m.values for m in slices]), torch.cat([m.indices for m in slices])))
 
     def _pooled_through_winners(self, points: torch.Tensor) -> torch.Tensor:
         """(..., P, 3) -> (..., C): the max-pool of :meth:`_point_features`, differentiable.
@@ -105,17 +83,17 @@ class PointCloudEncoder(nn.Module):
         The max-pool's gradient reaches one point per channel, and the per-point MLP treats
         each point on its own, so only the points that win some channel take part in the
         backward pass (on trained PushButtonElbow-v0 clouds, 57 of 256). Every point is run
-        once without autograd to find the winners (:meth:`_max_over_points`); the distinct
-        winners of each cloud (padded by repeats to the largest count in the batch) are run
-        again with autograd, and each channel reads its winner's row. The forward values are
-        the pooled maxima; the activations kept for the backward are those of the winners only.
+        once without autograd to find the winners; the distinct winners of each cloud (padded
+        by repeats to the largest count in the batch) are run again with autograd, and each
+        channel reads its winner's row. The forward values are the pooled maxima; the
+        activations kept for the backward are those of the winners only.
         """
         *lead, count, _ = points.shape
         clouds = points.reshape(-1, count, 3)
         with torch.no_grad():
             # (N, C): the point each channel pools. ``max`` with indices, not ``argmax``: over the
             # point axis (not the contiguous one) PyTorch's CPU argmax measured about 2x slower.
-            winners = self._max_over_points(clouds).indices
+            winners = self._point_features(clouds).max(dim=-2).indices
             ordered = winners.sort(dim=-1).values
             first = torch.ones_like(ordered, dtype=torch.bool)
             first[:, 1:] = ordered[:, 1:] != ordered[:, :-1]
