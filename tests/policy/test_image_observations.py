@@ -200,6 +200,8 @@ def test_a_flag_overrides_the_observation_choice(overrides, uses_cloud, cameras)
         (False, (), {}, r"needs 'observation\.pointcloud'.*or at least one RGB camera"),
         (False, (FRONT,), {"image_crop_shape": [48, 48]}, r"image_crop_shape \(48, 48\) must fit.*\(40, 40\)"),
         (False, (FRONT,), {"image_resize_shape": [24, 24]}, r"\(21, 21\).*>= 33 pixels"),
+        (True, (), {"optimizer_lr_backbone": 1e-4}, r"optimizer_lr_backbone=0\.0001 sets the camera trunks'.*reads no camera"),
+        (True, (FRONT,), {"observation": "pointcloud", "optimizer_lr_backbone": 1e-4}, "reads no camera"),
     ],
 )
 def test_the_dataset_cannot_give_what_is_asked_for(with_cloud, cameras, overrides, message):

@@ -602,6 +602,11 @@ class KADPConfig(PreTrainedConfig):
                 raise ValueError(f"'{POINTCLOUD_KEY}' must have shape (num_points, 3), got {cloud_shape}")
         if camera_keys:
             self.camera_encoder_settings()  # the frame geometry fits the crop (ValueError names both)
+        elif self.optimizer_lr_backbone is not None:
+            raise ValueError(
+                f"optimizer_lr_backbone={self.optimizer_lr_backbone:g} sets the camera trunks' learning rate, but this "
+                f"policy reads no camera; leave it unset (input features: {sorted(inputs)})"
+            )
         outputs = self.output_features or {}
         if ACTION in outputs and tuple(outputs[ACTION].shape) != (expected,):
             raise ValueError(
