@@ -127,6 +127,30 @@ def test_a_recipe_setting_the_user_gives_is_the_users():
     flags = _policy_flags(args, "PutCubeInCabinet-v0")
     assert flags == ["--policy.num_inference_steps=10"]  # the user's box replaces the recipe's, both corners
 
+def test_a_policy_that_reads_the_cameras_trains_on_the_recipes_camera_budget(tmp_path):
+    """Recording cameras for a policy that reads them gives the camera cells' budget; reading
+    the cloud only, or no cameras, keeps the task's own; the user's --steps / --batch-size win."""
+    from lerobot_kadp.cli.quickstart import _parser, _settle_arguments
+    from lerobot_kadp.experiments.recipes import RECIPES
+
+    recipe = RECIPES["PushButtonElbow-v0"]
+    assert (recipe.camera_steps, recipe.camera_batch_size) != (recipe.steps, recipe.batch_size)
+
+    def budget(*flags: str) -> tuple[int, int]:
+        args = _settle_arguments(_parser(), ["--task", "PushButtonElbow-v0", "--output", str(tmp_path), *flags])
+        return args.steps, args.batch_size
+
+    cameras = ("--cameras", "front,wrist")
+    camera_budget, cloud_budget = (recipe.camera_steps, recipe.camera_batch_size), (recipe.steps, recipe.batch_size)
+    assert budget(*cameras, "--policy-arg=--policy.observation=cameras") == camera_budget
+    assert budget(*cameras) == camera_budget  # KADP reads both the cloud and the cameras
+    assert budget(*cameras, "--policy-arg=--policy.type=act") == camera_budget
+    assert budget(*cameras, "--policy-arg=--policy.observation=pointcloud") == cloud_budget
+    assert budget() == cloud_budget
+    assert budget(*cameras, "--steps", "50") == (50, recipe.camera_batch_size)
+    assert budget(*cameras, "--batch-size", "4") == (recipe.camera_steps, 4)
+
+
 
 def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to_training():
     from lerobot.configs.train import TrainPipelineConfig

@@ -142,12 +142,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--cameras", default="",
                         help="comma-separated cameras recorded beside the cloud and rendered at evaluation, e.g. "
                              "front,wrist (default: none)")
-    parser.add_argument("--steps", type=int, default=None, help="training steps (default: the recipe's)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps (default: the recipe's; its camera budget, 3000, when the policy reads --cameras)")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
     parser.add_argument("--lr", type=float, default=None,
                         help="peak learning rate of the cosine schedule (default: the recipe's; the paper's 1e-4 "
                              "needs far longer training); other policy types keep their own unless given")
-    parser.add_argument("--batch-size", type=int, default=None, help="training batch (default: the recipe's)")
+    parser.add_argument("--batch-size", type=int, default=None, help="training batch (default: the recipe's; its camera budget, 8, when the policy reads --cameras)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
     parser.add_argument("--num-workers", type=int, default=default_num_workers(os.cpu_count()),
                         help="dataloader workers (default: lerobot-train's 4, at most one fewer than the cores)")
@@ -181,9 +181,12 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     args.policy_type = types[-1] if types else "kadp"
     args.policy_arg = [flag for flag in args.policy_arg if not flag.startswith("--policy.type=")]
     args.cameras = tuple(name for name in args.cameras.split(",") if name)
-    for name in ("episodes", "num_points", "steps", "batch_size", "eval_episodes", "object_point_share"):
+    for name in ("episodes", "num_points", "eval_episodes", "object_point_share"):
         if getattr(args, name) is None:
             setattr(args, name, getattr(args.recipe, name))
+    budget = args.recipe.training_budget(reads_cameras=_reads_cameras(args))
+    args.steps = budget[0] if args.steps is None else args.steps
+    args.batch_size = budget[1] if args.batch_size is None else args.batch_size
     if args.lr is None and args.policy_type == "kadp":
         args.lr = args.recipe.learning_rate
     if args.lr is not None and not args.lr > 0:
@@ -197,6 +200,14 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     if args.train_dir.exists() and not (args.overwrite_training or args.reuse_training):
         parser.error(f"{args.train_dir} exists; pass --overwrite-training, --reuse-training or another --output")
     return args
+
+
+def _reads_cameras(args) -> bool:
+    """Whether the trained policy reads the recorded camera frames: any policy when ``--cameras``
+    records some, but KADP told to read the cloud only (``--policy.observation=pointcloud``)."""
+    if not args.cameras:
+        return False
+    return not (args.policy_type == "kadp" and "--policy.observation=pointcloud" in args.policy_arg)
 
 
 def _record_demonstrations(args, task: str) -> tuple[str, Path]:

@@ -33,6 +33,10 @@ class TaskRecipe:
         inference_steps: DDIM steps per chunk the policy is trained to sample with (None: the
             preset's). The tasks whose published rows were measured at 10 steps and not
             re-measured at the ``cpu`` preset's 3 keep 10, so that the recipe reproduces its row.
+        camera_steps, camera_batch_size: the training budget of a policy that reads camera
+            frames, in place of ``steps`` and ``batch_size``. A ResNet-18 over two 96 x 96
+            cameras costs 1-2 s per step of batch 8 on one CPU core, so 3000 steps of 8 keep such
+            a run within 90 minutes there; every camera cell in ``docs/results/`` was trained so.
     """
 
     episodes: int = 20
@@ -45,6 +49,12 @@ class TaskRecipe:
     object_point_share: float | None = None
     workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     inference_steps: int | None = None
+    camera_steps: int = 3000
+    camera_batch_size: int = 8
+
+    def training_budget(self, reads_cameras: bool) -> tuple[int, int]:
+        """(steps, batch size) the recipe trains with: its camera budget when the policy reads frames."""
+        return (self.camera_steps, self.camera_batch_size) if reads_cameras else (self.steps, self.batch_size)
 
     def policy_flags(self) -> list[str]:
         """lerobot-train / lerobot-eval policy flags the recipe sets beyond the defaults."""
