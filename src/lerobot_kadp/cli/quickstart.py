@@ -143,14 +143,14 @@ def _parser() -> argparse.ArgumentParser:
                         help="comma-separated cameras recorded beside the cloud and rendered at evaluation, e.g. "
                              "front,wrist (default: none)")
     parser.add_argument("--steps", type=int, default=None,
-                        help="training steps (default: the recipe's; its camera budget, 3000, when the policy reads "
+                        help="training steps (default: the recipe's; its camera budget when the policy reads "
                              "--cameras)")
     parser.add_argument("--seed", type=int, default=1000, help="lerobot-train's seed (lerobot-eval keeps its own)")
     parser.add_argument("--lr", type=float, default=None,
                         help="peak learning rate of the cosine schedule (default: the recipe's; the paper's 1e-4 "
                              "needs far longer training); other policy types keep their own unless given")
     parser.add_argument("--batch-size", type=int, default=None,
-                        help="training batch (default: the recipe's; its camera budget, 8, when the policy reads "
+                        help="training batch (default: the recipe's; its camera budget when the policy reads "
                              "--cameras)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
     parser.add_argument("--num-workers", type=int, default=default_num_workers(os.cpu_count()),
