@@ -53,3 +53,19 @@ def test_recordings_without_seeds_episodes_out_of_range_and_non_policies_are_ref
     with pytest.raises(SystemExit):
         main([str(pick_recording), str(tmp_path), "--episodes", "0"])
     assert "must be a saved policy folder" in capsys.readouterr().err
+
+
+def test_an_older_recording_gives_its_seeds_only_when_it_kept_every_seed_it_tried(tmp_path):
+    """A progress file from before ``kept_seeds`` was written: seeds tried one after another and
+    all kept are the seeds from ``seed_start`` on; with one skipped they cannot be known."""
+    from lerobot_kadp.data.recording import PROGRESS_FILE
+    from lerobot_kadp.diagnostics.open_loop import recording_settings
+
+    def settings_of(**progress) -> dict:
+        (tmp_path / PROGRESS_FILE).write_text(json.dumps({"settings": {"seed_start": 5}, **progress}))
+        return recording_settings(tmp_path)
+
+    assert settings_of(next_seed=8, attempts=3, kept=3)["kept_seeds"] == [5, 6, 7]
+    assert settings_of(next_seed=8, attempts=3, kept=3, kept_seeds=[5, 6, 7])["kept_seeds"] == [5, 6, 7]
+    with pytest.raises(ValueError, match="skipped some of the seeds it tried"):
+        settings_of(next_seed=8, attempts=3, kept=2)

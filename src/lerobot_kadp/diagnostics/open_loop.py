@@ -48,8 +48,13 @@ PHASES = 3
 def recording_settings(data_root: Path) -> dict[str, Any]:
     """The ``kadp-collect`` progress file of ``data_root``: its settings and the seed of each episode.
 
+    A recording made before the files listed their seeds (``kept_seeds``) still gives them when
+    it kept every seed it tried: seeds are tried one after another from ``seed_start``, so they
+    are then ``seed_start`` to ``next_seed - 1``.
+
     Raises:
-        ValueError: no progress file, or one without the seeds of its episodes.
+        ValueError: no progress file, or one that neither lists the seeds of its episodes nor
+            kept every seed it tried.
     """
     from lerobot_kadp.data.recording import PROGRESS_FILE
 
@@ -58,9 +63,13 @@ def recording_settings(data_root: Path) -> dict[str, Any]:
         raise ValueError(f"{data_root} must be a kadp-collect recording ({PROGRESS_FILE} names each episode's seed, "
                          f"which a replay needs)")
     progress = json.loads(path.read_text())
-    if not progress.get("kept_seeds"):
-        raise ValueError(f"{path} does not list its episodes' seeds (kept_seeds): record it again with kadp-collect")
-    return progress
+    if progress.get("kept_seeds"):
+        return progress
+    start, kept = int(progress["settings"]["seed_start"]), int(progress["kept"])
+    if int(progress["attempts"]) == kept and int(progress["next_seed"]) == start + kept:
+        return {**progress, "kept_seeds": list(range(start, start + kept))}
+    raise ValueError(f"{path} does not list its episodes' seeds (kept_seeds) and skipped some of the seeds it tried: "
+                     "record it again with kadp-collect")
 
 
 def observed_keys(policy: Any) -> tuple[str, ...]:
