@@ -121,8 +121,9 @@ alone, and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flag
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
 machines: ACT predicts 20 steps (2 s at 10 Hz, as its 100 steps are 2 s at ALOHA's 50 Hz) and
 executes 10; Diffusion's U-Net is (64, 128, 256), the size of KADP's ``cpu`` preset, since its
-default (512, 1024, 2048; 278 M parameters) takes 11 s per step on one CPU thread. Both vision
-backbones start from random weights (none can be downloaded here)."""
+default (512, 1024, 2048; 278 M parameters) takes 11 s per step on one CPU thread; it keeps
+LeRobot 0.6's chunk (64 predicted steps, 32 executed). Both vision backbones start from random
+weights (none can be downloaded here)."""
 
 CAMERAS: tuple[str, ...] = ("front", "wrist")
 """The cameras the camera variants record and read: a fixed front view and one on the hand,
