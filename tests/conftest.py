@@ -34,6 +34,23 @@ def pick_recording(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def camera_recording(tmp_path_factory) -> Path:
+    """Two PushButtonElbow-v0 episodes (repo id ``local/test_cams``) with a front and a wrist
+    camera as video, no cloud, made by the real kadp-collect; read only. 48 x 48 pixels: about
+    the smallest frame KADP's camera encoder takes after its crop."""
+    from helpers.cli import run, script
+
+    root = tmp_path_factory.mktemp("camera_recording") / "cams"
+    done = run(
+        script("kadp-collect"), "--task", "PushButtonElbow-v0", "--episodes", "2", "--num-points", "0",
+        "--cameras", "front,wrist", "--image-size", "48", "--root", str(root), "--repo-id", "local/test_cams",
+        "--no-progress",
+    )
+    assert done.returncode == 0, done.stderr
+    return root
+
+
+@pytest.fixture(scope="session")
 def tiny_checkpoint(tmp_path_factory) -> Path:
     """:func:`helpers.checkpoints.save_tiny_checkpoint`, once per session; read only."""
     from helpers.checkpoints import save_tiny_checkpoint

@@ -77,6 +77,21 @@ def test_the_cli_prints_each_reader_and_its_share_of_the_update(recording, tmp_p
         assert name in table.stdout
 
 
+@pytest.mark.e2e
+def test_on_a_camera_recording_the_cli_times_lerobots_video_reading_against_memory(camera_recording, tmp_path):
+    out = tmp_path / "figures.json"
+    done = run(script("kadp-bench"), "--json", "--output", str(out), "data-loading", *TINY,
+               "--dataset-root", str(camera_recording), "--dataset-repo-id", "local/test_cams")
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(out.read_text())
+    assert list(figures["per_sample"]) == ["lerobot_reader", "in_memory"]  # no column views of videos
+    assert figures["reader_vs_views"] is None and figures["settings"]["in_memory_reading_active"] is True
+    assert figures["settings"]["video_keys"] == ["observation.images.front", "observation.images.wrist"]
+    assert figures["settings"]["num_points"] == 0
+    assert math.isclose(figures["reader_vs_in_memory"],
+                        figures["per_sample"]["lerobot_reader"]["median_ms"] / figures["per_sample"]["in_memory"]["median_ms"])
+
+
 def test_a_folder_that_is_not_a_dataset_is_rejected_before_any_work(tmp_path):
     done = run(script("kadp-bench"), "data-loading", "--dataset-root", str(tmp_path))
     assert done.returncode == 2

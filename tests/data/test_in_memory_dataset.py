@@ -1,4 +1,4 @@
-"""Small tabular datasets read from memory in LeRobot's own DatasetReader: LeRobot's exact samples.
+"""Small datasets read from memory in LeRobot's own DatasetReader: LeRobot's exact samples.
 
 The wrapper is installed by importing the discovery module, as LeRobot's CLIs do; every
 comparison is against LeRobot's unwrapped ``DatasetReader.get_item`` on the same dataset.
@@ -15,6 +15,10 @@ from lerobot_kadp.benchmarks.data_loading import open_training_dataset
 from lerobot_kadp.policy.configuration_kadp import KADPConfig
 from lerobot_kadp.data.lerobot06_in_memory_patch import (
     MAX_MB_ENV,
+    FrameOutsideTolerance,
+    closest_frames,
+    decode_whole_video,
+    decoded_video_bytes,
     ineligibility,
     install,
     max_table_bytes,
@@ -83,7 +87,7 @@ def test_a_bad_cap_names_the_variable(monkeypatch):
         max_table_bytes()
 
 
-def test_a_dataset_with_a_camera_keeps_lerobots_path(tmp_path):
+def test_a_dataset_with_cameras_as_image_files_keeps_lerobots_path(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     features = {
@@ -98,7 +102,7 @@ def test_a_dataset_with_a_camera_keeps_lerobots_path(tmp_path):
     created.finalize()
     dataset = LeRobotDataset("local/camera", root=tmp_path / "cam", delta_timestamps={"action": [0.0, 0.1]})
     reader = dataset._ensure_reader()
-    assert ineligibility(reader) == "it has camera features"
+    assert ineligibility(reader) == "it has cameras stored as image files"
     sample = dataset[1]
     assert not reads_from_memory(reader)
     assert sample["observation.image"].shape == (3, 8, 8)
@@ -119,3 +123,39 @@ def test_lerobots_default_spawned_workers_read_from_memory_too(recording):
     shipped = [shipped_get_item(dataset._ensure_reader(), i) for i in range(4)]
     for key in ("action", "observation.pointcloud", "action_is_pad", "index"):
         assert torch.equal(first["batch"][key], torch.stack([s[key] for s in shipped])), key
+
+
+# ---------------------------------------------------------------------------------------------- videos
+def test_every_frame_of_a_camera_recording_is_lerobots_own_sample(camera_recording):
+    assert install()
+    dataset = open_training_dataset("local/test_cams", str(camera_recording), KADPConfig(device="cpu"))
+    reader = dataset._ensure_reader()
+    assert dataset.meta.video_keys and ineligibility(reader) is None
+    for index in range(len(dataset)):
+        assert same_sample(dataset[index], shipped_get_item(reader, index)), index
+    assert reads_from_memory(reader)
+    front = dataset[len(dataset) - 1]["observation.images.front"]
+    assert front.dtype == torch.float32 and front.shape == (2, 3, 48, 48) and 0.0 <= float(front.min()) <= float(front.max()) <= 1.0
+
+
+def test_whole_video_decoding_picks_lerobots_frames(camera_recording):
+    from lerobot.datasets.video_utils import decode_video_frames_pyav
+
+    video = sorted((camera_recording / "videos").rglob("*.mp4"))[0]
+    times, frames = decode_whole_video(video)
+    assert frames.dtype == torch.uint8 and frames.shape[1:] == (3, 48, 48) and len(times) == len(frames) > 3
+    queries = [float(times[0]), float(times[2]) + 0.01, float(times[-1])]
+    expected = decode_video_frames_pyav(video, queries, tolerance_s=0.05, return_uint8=True)
+    assert torch.equal(closest_frames(times, frames, queries, 0.05), expected)
+    with pytest.raises(FrameOutsideTolerance, match="tolerance"):
+        closest_frames(times, frames, [float(times[-1]) + 1.0], 0.05)
+
+
+def test_the_cap_counts_the_decoded_videos(camera_recording, monkeypatch):
+    dataset = open_training_dataset("local/test_cams", str(camera_recording), KADPConfig(device="cpu"))
+    reader = dataset._ensure_reader()
+    frames_bytes = decoded_video_bytes(dataset.meta)
+    assert frames_bytes == dataset.meta.total_frames * 2 * 48 * 48 * 3
+    monkeypatch.setenv(MAX_MB_ENV, str((reader.hf_dataset.data.nbytes + frames_bytes // 2) / 2**20))
+    assert "decoded videos" in ineligibility(reader)
+    assert same_sample(dataset[3], shipped_get_item(reader, 3)) and not reads_from_memory(reader)

@@ -447,6 +447,7 @@ def test_recorded_camera_episodes_train_with_no_flag_and_evaluate_on_pixels(tmp_
     assert trained.returncode == 0, log[-4000:]
     assert "libtorchcodec loading traceback" not in log and log.count("decoded with PyAV") <= 1
     assert "data_s:" in log  # lerobot-train's data-loading time, logged every step
+    assert "2 videos decoded once) from memory" in log  # the frames too are served from memory
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     saved = KADPConfig.from_pretrained(checkpoint)
     assert saved.camera_keys == (FRONT, WRIST) and not saved.uses_pointcloud

@@ -11,12 +11,14 @@ timestamps, as lerobot-train builds them:
   call every lerobot-train worker makes per sample without this plugin;
 * ``in_memory`` (same run, same indices, calls interleaved with the first):
   ``LeRobotDataset.__getitem__`` as lerobot-train calls it with the plugin installed, which
-  serves small tabular datasets from memory (:mod:`lerobot_kadp.data.lerobot06_in_memory_patch`);
-* ``column_views``: the same sample read through one ``select_columns`` view per
-  delta-timestamp key, what LeRobot 0.7's reader does. LeRobot 0.6's reader asks
-  ``hf_dataset[key][indices]``; with a custom transform (LeRobot always sets one) ``datasets``
-  >= 4.4 then formats every column of those rows, so the 8-row action window converts 8 point
-  clouds it throws away.
+  serves small datasets, their videos' frames included, from memory
+  (:mod:`lerobot_kadp.data.lerobot06_in_memory_patch`);
+* ``column_views`` (datasets without video): the same sample read through one
+  ``select_columns`` view per delta-timestamp key, what LeRobot 0.7's reader does. LeRobot
+  0.6's reader asks ``hf_dataset[key][indices]``; with a custom transform (LeRobot always sets
+  one) ``datasets`` >= 4.4 then formats every column of those rows, so the 8-row action window
+  converts 8 point clouds it throws away. On a camera dataset ``lerobot_reader`` includes
+  LeRobot's video decoding (a seek and a decode per camera and sample).
 
 Both other readers are checked to return exactly LeRobot's own samples before they are timed.
 
@@ -38,6 +40,7 @@ import numpy as np
 import torch
 
 from lerobot_kadp.benchmarks.timing import summarize_ms, time_each, time_interleaved
+from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 from lerobot_kadp.data.lerobot06_in_memory_patch import install, read_sample, reads_from_memory, same_sample, shipped_get_item
 
 TARGET_LOADING_SHARE = 0.10
@@ -123,21 +126,25 @@ def run_data_loading_benchmark(
     started = time.perf_counter()
     config = KADPConfig(device="cpu", robot=robot)
     dataset = open_training_dataset(repo_id, root, config)
-    shipped, views = ShippedReader(dataset), ColumnViewReader(dataset)
-    delta_indices = views.delta_indices
+    shipped = ShippedReader(dataset)
+    views = None if dataset.meta.video_keys else ColumnViewReader(dataset)
+    delta_indices = dataset._ensure_reader().delta_indices or {}
     install()
     rng = np.random.default_rng(seed)
     indices = [int(i) for i in rng.integers(0, len(dataset), size=max(samples, warmup + 1))]
+    references = {"in-memory": dataset, **({"column-view": views} if views is not None else {})}
     for index in indices[:warmup]:
-        shipped[index], views[index], dataset[index]  # noqa: B018  (warm the caches of all three)
+        shipped[index]  # noqa: B018  (warm every reader's caches)
+        for reference in references.values():
+            reference[index]  # noqa: B018
     in_memory = reads_from_memory(dataset._ensure_reader())
-    for name, reference in (("column-view", views), ("in-memory", dataset)):
+    for name, reference in references.items():
         mismatched = [i for i in indices[:20] if not same_sample(shipped[i], reference[i])]
         if mismatched:
             raise RuntimeError(f"the {name} reader differs from LeRobot's own at indices {mismatched}")
     calls = [(i,) for i in indices[:samples]]
     reader_s, memory_s = time_interleaved(shipped.__getitem__, dataset.__getitem__, calls)
-    views_s = time_each(views.__getitem__, calls)
+    views_s = None if views is None else time_each(views.__getitem__, calls)
 
     torch.manual_seed(seed)
     policy = make_policy(config, ds_meta=dataset.meta)
@@ -158,20 +165,21 @@ def run_data_loading_benchmark(
         bench.train_step(index)
     update_s = time_each(bench.train_step, [(warmup + i,) for i in range(steps)])
 
-    per_sample = {
-        "lerobot_reader": summarize_ms(reader_s), "in_memory": summarize_ms(memory_s),
-        "column_views": summarize_ms(views_s),
-    }
+    per_sample = {"lerobot_reader": summarize_ms(reader_s), "in_memory": summarize_ms(memory_s)}
+    if views_s is not None:
+        per_sample["column_views"] = summarize_ms(views_s)
     preprocess = summarize_ms(preprocess_s)
     update = summarize_ms(update_s)
     shares = {
         name: (batch_size * row["median_ms"] + preprocess["median_ms"]) / update["median_ms"]
         for name, row in per_sample.items()
     }
+    first = dataset[0]
     return {
         "settings": {
             "dataset_repo_id": repo_id, "dataset_root": root, "frames": len(dataset),
-            "num_points": int(dataset[0]["observation.pointcloud"].shape[-2]), "batch_size": batch_size,
+            "num_points": int(first[POINTCLOUD_KEY].shape[-2]) if POINTCLOUD_KEY in first else 0,
+            "video_keys": list(dataset.meta.video_keys), "batch_size": batch_size,
             "samples": samples, "steps": steps, "warmup": warmup, "seed": seed, "threads": torch.get_num_threads(),
             "delta_keys": sorted(delta_indices),
             "delta_rows_per_sample": sum(len(v) for v in delta_indices.values()),
@@ -179,7 +187,8 @@ def run_data_loading_benchmark(
         },
         "per_sample": per_sample,
         "reader_vs_in_memory": per_sample["lerobot_reader"]["median_ms"] / per_sample["in_memory"]["median_ms"],
-        "reader_vs_views": per_sample["lerobot_reader"]["median_ms"] / per_sample["column_views"]["median_ms"],
+        "reader_vs_views": (per_sample["lerobot_reader"]["median_ms"] / per_sample["column_views"]["median_ms"]
+                            if "column_views" in per_sample else None),
         "preprocess_per_batch": preprocess,
         "update_per_batch": update,
         "loading_share_of_update": shares,
@@ -196,6 +205,7 @@ def format_data_loading_table(figures: dict) -> str:
     update = figures["update_per_batch"]["median_ms"]
     lines = [
         f"data loading vs KADP update: {s['frames']} frames of {s['dataset_repo_id']}, {s['num_points']} points, "
+        f"{len(s.get('video_keys', []))} video(s), "
         f"batch {batch}, {s['delta_rows_per_sample']} delta rows per sample ({', '.join(s['delta_keys'])}), "
         f"{s['threads']} torch thread(s); medians",
         "",
@@ -211,8 +221,9 @@ def format_data_loading_table(figures: dict) -> str:
     lines += [
         "",
         f"KADP preprocess {pre:.1f} ms / batch; update {update:.1f} ms / batch; "
-        f"LeRobot's reader / in memory: {figures['reader_vs_in_memory']:.1f}x, "
-        f"/ column views: {figures['reader_vs_views']:.1f}x; in-memory reading "
+        f"LeRobot's reader / in memory: {figures['reader_vs_in_memory']:.1f}x"
+        + (f", / column views: {figures['reader_vs_views']:.1f}x" if figures["reader_vs_views"] is not None else "")
+        + f"; in-memory reading "
         f"{'active' if s['in_memory_reading_active'] else 'NOT active (LeRobot path)'}",
     ]
     return "\n".join(lines)

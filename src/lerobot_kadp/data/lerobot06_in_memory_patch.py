@@ -1,4 +1,4 @@
-"""Serve small tabular LeRobot datasets from memory inside lerobot-train (LeRobot 0.6).
+"""Serve small LeRobot datasets from memory inside lerobot-train (LeRobot 0.6).
 
 Why this exists: LeRobot 0.6's ``DatasetReader`` sets a custom transform on its Hugging Face
 table, and with ``datasets`` >= 4.4 every delta-timestamp query ``hf_dataset[key][rows]`` then
@@ -6,27 +6,32 @@ formats *every* column of those rows. On a point-cloud recording a KADP sample (
 frames, 8 actions) converts 13 clouds to read 2, and reading a batch of 16 cost more CPU than
 the update that used it (29 ms per sample, 1.15x the update on 2 cores;
 ``docs/results/training_throughput.md``). LeRobot fixed the query upstream after 0.6
-(huggingface/lerobot pull request 4314), and the project targets 0.6.
+(huggingface/lerobot pull request 4314), and the project targets 0.6. A camera recording pays
+the same table cost and, with PyAV, a seek and a decode of each camera's video per sample.
 
-When to remove it: once the project requires a LeRobot release that contains that fix (0.7 or
-later); :func:`install` already leaves any LeRobot other than 0.6 untouched.
+When to remove it: the table part once the project requires a LeRobot release that contains
+that fix (0.7 or later); :func:`install` already leaves any LeRobot other than 0.6 untouched.
 
 What it does: :func:`install` (called when LeRobot's plugin discovery imports
-``lerobot_policy_kadp``) wraps ``DatasetReader.get_item``. For a reader whose table is
-tabular (no image, video or depth features, no image transforms) and small (its Arrow table
-under ``KADP_IN_MEMORY_DATASET_MAX_MB``, default 1024; 0 turns this off), the first read
-loads every column once as a torch tensor and later samples are gathered from them. The
-sample is LeRobot's own: the same keys, the same padding masks (from the reader's own
-``_get_query_indices``), the same values. Before it is used, a reader's memory copy is checked
-against LeRobot's reading on the first, middle and last frame; on any difference it logs a
-warning and that reader keeps LeRobot's path. Datasets with cameras, large datasets and other
-LeRobot versions always keep LeRobot's path. Samples being identical, other policies that
-train on a tabular dataset in the same process only read faster.
+``lerobot_policy_kadp``) wraps ``DatasetReader.get_item``. For a reader that is small (its Arrow
+table plus its videos' decoded RGB frames under ``KADP_IN_MEMORY_DATASET_MAX_MB``, default 1024;
+0 turns this off) and has no image-file, depth or image-transform features, the first read loads
+every column once as a torch tensor, each video file is decoded once, whole, when a sample
+first needs it (as uint8 frames, with PyAV, the decoder LeRobot falls back to), and later
+samples are gathered from them. The sample is LeRobot's own: the same keys, the same padding
+masks (from the reader's own ``_get_query_indices``), the same frames picked by the same
+nearest-timestamp rule and tolerance, the same values. Before it is used, a reader's memory copy
+is checked against LeRobot's reading on the first, middle and last frame; on any difference it
+logs a warning and that reader keeps LeRobot's path, and a frame outside the tolerance sends its
+sample through LeRobot's reader (which raises LeRobot's own error). Large datasets and other
+LeRobot versions always keep LeRobot's path. Samples being identical, other policies that train
+on such a dataset in the same process only read faster.
 """
 
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 import logging
 import operator
 import os
@@ -71,20 +76,113 @@ class InMemoryColumns:
         return self.columns[key][rows]
 
 
-def read_sample(reader, source: SampleSource, idx: int) -> dict[str, Any]:
-    """The sample LeRobot 0.6's ``DatasetReader.get_item`` returns for a tabular dataset.
+class FrameOutsideTolerance(LookupError):
+    """A queried timestamp has no decoded frame within the reader's tolerance."""
+
+
+def closest_frames(
+    frame_times: torch.Tensor, frames: torch.Tensor, query_times: list[float], tolerance_s: float
+) -> torch.Tensor:
+    """The frames nearest ``query_times`` (s), by LeRobot 0.6's rule: float32 distances, first minimum.
+
+    Raises:
+        FrameOutsideTolerance: a query's nearest frame is ``tolerance_s`` or more away.
+    """
+    distance = torch.cdist(torch.tensor(query_times)[:, None], frame_times[:, None], p=1)
+    nearest, index = distance.min(1)
+    if not bool((nearest < tolerance_s).all()):
+        raise FrameOutsideTolerance(f"nearest frames {nearest.tolist()} s away, tolerance {tolerance_s} s")
+    return frames[index]
+
+
+def decode_whole_video(path) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every frame of ``path``'s first video stream: (times (N,) float32 s, frames (N, 3, H, W) uint8).
+
+    Decoded with PyAV as LeRobot 0.6's PyAV reader decodes (RGB24, channels first); frames
+    without a presentation time are skipped, as there.
+    """
+    import av
+
+    times, frames = [], []
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        for frame in container.decode(stream):
+            if frame.pts is None:
+                continue
+            times.append(float(frame.pts * stream.time_base))
+            frames.append(torch.from_numpy(frame.to_ndarray(format="rgb24")).permute(2, 0, 1))
+    if not frames:
+        raise ValueError(f"{path} has no decodable video frame")
+    return torch.tensor(times), torch.stack(frames)
+
+
+class InMemoryVideos:
+    """A reader's RGB videos, each file decoded once when first needed; frames served by timestamp."""
+
+    def __init__(self, reader) -> None:
+        self._reader = reader
+        self._files: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def frames(self, key: str, episode: int, times: list[float]) -> torch.Tensor:
+        """Video ``key``'s frames at ``times`` (s from the episode's start) of ``episode``, as
+        LeRobot's reader returns them: float32 in [0, 1], or uint8 when the reader returns uint8.
+
+        Raises:
+            FrameOutsideTolerance: a time has no frame within the reader's tolerance.
+        """
+        reader, meta = self._reader, self._reader._meta
+        path = reader.root / meta.get_video_file_path(episode, key)
+        decoded = self._files.get(str(path))
+        if decoded is None:
+            decoded = self._files[str(path)] = decode_whole_video(path)
+        start = meta.episodes[episode][f"videos/{key}/from_timestamp"]
+        picked = closest_frames(*decoded, [start + t for t in times], reader._tolerance_s)
+        if reader._return_uint8:
+            return picked
+        return picked.type(torch.float32) / 255
+
+
+def decoded_video_bytes(meta) -> int:
+    """The RGB frames of every video of ``meta``'s dataset, decoded to uint8, in bytes."""
+    total = 0
+    for key in meta.video_keys:
+        height, width, channels = meta.features[key]["shape"]
+        total += int(meta.total_frames) * int(height) * int(width) * int(channels)
+    return total
+
+
+def read_sample(reader, source: SampleSource, idx: int, videos: InMemoryVideos | None = None) -> dict[str, Any]:
+    """The sample LeRobot 0.6's ``DatasetReader.get_item`` returns for a dataset without image
+    files, depth or image transforms: its columns from ``source``, its video frames from ``videos``.
 
     ``idx`` is relative to the (possibly episode-filtered) table, as in LeRobot; the delta
-    windows and their ``*_is_pad`` masks come from the reader's own ``_get_query_indices``.
+    windows and their ``*_is_pad`` masks come from the reader's own ``_get_query_indices``, and a
+    video key's frames are those at its window's timestamps (without a window: the frame's own).
+
+    Raises:
+        FrameOutsideTolerance: a video has no frame within the reader's tolerance of a timestamp.
+        ValueError: the dataset has videos and ``videos`` is None.
     """
     item = source.row(idx)
+    episode = item["episode_index"].item()
+    windows: dict[str, list[int]] = {}
     if reader.delta_indices is not None:
-        query, padding = reader._get_query_indices(item["index"].item(), item["episode_index"].item())
+        query, padding = reader._get_query_indices(item["index"].item(), episode)
         to_relative = reader._absolute_to_relative_idx
         item.update(padding)
         for key, absolute in query.items():
-            rows = absolute if to_relative is None else [to_relative[i] for i in absolute]
-            item[key] = source.window(key, rows)
+            windows[key] = absolute if to_relative is None else [to_relative[i] for i in absolute]
+            if key not in reader._meta.video_keys:
+                item[key] = source.window(key, windows[key])
+    if reader._meta.video_keys:
+        if videos is None:
+            raise ValueError(f"{reader._meta.repo_id} has videos {reader._meta.video_keys}; pass their frames' source")
+        now = [item["timestamp"].item()]
+        frames = {
+            key: videos.frames(key, episode, source.window("timestamp", windows[key]).tolist() if key in windows else now)
+            for key in reader._meta.video_keys
+        }
+        item = {**frames, **item}  # LeRobot's key order: the frames first
     item["task"] = reader._meta.tasks.iloc[item["task_index"].item()].name
     return item
 
@@ -121,22 +219,35 @@ def max_table_bytes() -> int:
 
 
 def ineligibility(reader) -> str | None:
-    """Why ``reader`` must keep LeRobot's own path, or None if its table can be read from memory."""
+    """Why ``reader`` must keep LeRobot's own path, or None if it can be read from memory."""
     meta = reader._meta
     if reader.hf_dataset is None:
         return "its table is not loaded"
-    if meta.video_keys or meta.camera_keys or meta.depth_keys:
-        return "it has camera features"
+    if meta.depth_keys:
+        return "it has depth features"
+    if set(meta.camera_keys) - set(meta.video_keys):
+        return "it has cameras stored as image files"
     if getattr(reader, "_image_transforms", None) is not None:
         return "it has image transforms"
     cap = max_table_bytes()
-    size = reader.hf_dataset.data.nbytes
+    size = reader.hf_dataset.data.nbytes + decoded_video_bytes(meta)
     if size > cap:
-        return f"its table ({size / 2**20:.0f} MB) is over {MAX_MB_ENV}={cap / 2**20:.0f}"
+        return f"its table and decoded videos ({size / 2**20:.0f} MB) are over {MAX_MB_ENV}={cap / 2**20:.0f}"
     return None
 
 
-def _memory_for(reader, shipped_get_item: Callable) -> InMemoryColumns | None:
+@dataclass
+class MemoryCopy:
+    """What a reader's samples are gathered from: its columns and its decoded videos."""
+
+    columns: InMemoryColumns
+    videos: InMemoryVideos
+
+    def sample(self, reader, idx: int) -> dict[str, Any]:
+        return read_sample(reader, self.columns, idx, self.videos)
+
+
+def _memory_for(reader, shipped_get_item: Callable) -> MemoryCopy | None:
     """The reader's memory copy, built and checked on first use; None to keep LeRobot's path.
 
     Cached per loaded table: a reader whose table is reloaded (a dataset recorded further)
@@ -149,18 +260,19 @@ def _memory_for(reader, shipped_get_item: Callable) -> InMemoryColumns | None:
     reason = ineligibility(reader)
     if reason is None:
         try:
-            memory = InMemoryColumns(reader.hf_dataset)
+            memory = MemoryCopy(InMemoryColumns(reader.hf_dataset), InMemoryVideos(reader))
             last = len(reader.hf_dataset) - 1
             for idx in sorted({0, last // 2, last}):
-                if not same_sample(shipped_get_item(reader, idx), read_sample(reader, memory, idx)):
+                if not same_sample(shipped_get_item(reader, idx), memory.sample(reader, idx)):
                     raise RuntimeError(f"frame {idx} differs from LeRobot's reading")
         except Exception as error:  # any surprise keeps LeRobot's own, slower, path
             logger.warning("lerobot_kadp: reading %s through LeRobot's reader: in-memory reading failed (%s)",
                            reader._meta.repo_id, error)
             memory = None
         else:
-            logger.info("lerobot_kadp: reading %s (%d frames, %.1f MB) from memory",
-                        reader._meta.repo_id, last + 1, reader.hf_dataset.data.nbytes / 2**20)
+            videos = f", {len(reader._meta.video_keys)} videos decoded once" if reader._meta.video_keys else ""
+            logger.info("lerobot_kadp: reading %s (%d frames, %.1f MB%s) from memory",
+                        reader._meta.repo_id, last + 1, reader.hf_dataset.data.nbytes / 2**20, videos)
     setattr(reader, _CACHE_ATTRIBUTE, (reader.hf_dataset, memory))
     return memory
 
@@ -235,7 +347,10 @@ def install() -> bool:
         memory = _memory_for(self, original)
         if memory is None:
             return original(self, idx)
-        return read_sample(self, memory, position)
+        try:
+            return memory.sample(self, position)
+        except FrameOutsideTolerance:
+            return original(self, idx)  # LeRobot's reader says what is wrong with this sample
 
     DatasetReader.get_item = get_item
     return True
