@@ -138,6 +138,18 @@ def test_every_frame_of_a_camera_recording_is_lerobots_own_sample(camera_recordi
     assert front.dtype == torch.float32 and front.shape == (2, 3, 48, 48) and 0.0 <= float(front.min()) <= float(front.max()) <= 1.0
 
 
+def test_a_policy_without_observation_windows_gets_lerobots_single_frames(camera_recording):
+    """ACT-like delta timestamps (actions only): each camera's frame comes as (3, H, W), as LeRobot's."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset("local/test_cams", root=camera_recording, delta_timestamps={"action": [0.0, 0.1, 0.2]})
+    reader = dataset._ensure_reader()
+    for index in (0, len(dataset) // 2, len(dataset) - 1):
+        assert same_sample(dataset[index], shipped_get_item(reader, index)), index
+    assert reads_from_memory(reader)
+    assert dataset[1]["observation.images.wrist"].shape == (3, 48, 48)
+
+
 def test_whole_video_decoding_picks_lerobots_frames(camera_recording):
     from lerobot.datasets.video_utils import decode_video_frames_pyav
 

@@ -31,10 +31,10 @@ on such a dataset in the same process only read faster.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 import logging
 import operator
 import os
+from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
 import torch
@@ -125,7 +125,8 @@ class InMemoryVideos:
 
     def frames(self, key: str, episode: int, times: list[float]) -> torch.Tensor:
         """Video ``key``'s frames at ``times`` (s from the episode's start) of ``episode``, as
-        LeRobot's reader returns them: float32 in [0, 1], or uint8 when the reader returns uint8.
+        LeRobot's reader returns them: float32 in [0, 1], or uint8 when the reader returns uint8;
+        (T, 3, H, W), or (3, H, W) for a single time, as LeRobot squeezes it.
 
         Raises:
             FrameOutsideTolerance: a time has no frame within the reader's tolerance.
@@ -136,7 +137,7 @@ class InMemoryVideos:
         if decoded is None:
             decoded = self._files[str(path)] = decode_whole_video(path)
         start = meta.episodes[episode][f"videos/{key}/from_timestamp"]
-        picked = closest_frames(*decoded, [start + t for t in times], reader._tolerance_s)
+        picked = closest_frames(*decoded, [start + t for t in times], reader._tolerance_s).squeeze(0)
         if reader._return_uint8:
             return picked
         return picked.type(torch.float32) / 255
