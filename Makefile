@@ -1,6 +1,6 @@
 # Two commands do everything on a fresh machine:
 #   make quickstart   set up .venv (Python 3.12) if needed, then run the main job
-#   make test         set up .venv if needed, then run the fast test suite (about 8 minutes on 2 cores)
+#   make test         set up .venv if needed, then run the fast test suite (about 10 minutes on 2 cores)
 # and one more runs everything, the end-to-end CLI tests included:
 #   make test-all     (about 25 minutes)
 VENV ?= .venv
