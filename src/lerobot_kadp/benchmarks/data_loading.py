@@ -174,11 +174,11 @@ def run_data_loading_benchmark(
         name: (batch_size * row["median_ms"] + preprocess["median_ms"]) / update["median_ms"]
         for name, row in per_sample.items()
     }
-    first = dataset[0]
+    cloud = dataset.meta.features.get(POINTCLOUD_KEY)
     return {
         "settings": {
             "dataset_repo_id": repo_id, "dataset_root": root, "frames": len(dataset),
-            "num_points": int(first[POINTCLOUD_KEY].shape[-2]) if POINTCLOUD_KEY in first else 0,
+            "num_points": int(cloud["shape"][0]) if cloud is not None else 0,
             "video_keys": list(dataset.meta.video_keys), "batch_size": batch_size,
             "samples": samples, "steps": steps, "warmup": warmup, "seed": seed, "threads": torch.get_num_threads(),
             "delta_keys": sorted(delta_indices),
