@@ -437,6 +437,8 @@ def test_recorded_camera_episodes_train_with_no_flag_and_evaluate_on_pixels(tmp_
         "--no-progress",
     )
     assert done.returncode == 0, done.stderr
+    # Quiet: no video encoder banner or warnings per video, no datasets progress bars
+    assert "Svt[" not in done.stderr and "examples/s" not in done.stderr, done.stderr[-2000:]
     out = tmp_path / "train"
     trained = run(
         script("lerobot-train"), "--policy.type=kadp", "--dataset.repo_id=local/cams", f"--dataset.root={root}",

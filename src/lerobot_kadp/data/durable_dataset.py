@@ -46,6 +46,13 @@ PREVIOUS_SUFFIX = ".kadp-previous"
 APPEND_ONLY_FOLDERS = (("data",), ("videos",), ("meta", "episodes"))
 """Folders whose files LeRobot writes once and never rewrites on resume: hard-linked, not copied."""
 
+SVT_ENCODER_LOG_LEVEL = "1"
+"""SVT-AV1 (LeRobot's default video encoder) reads its log level from ``SVT_LOG`` (0 fatal,
+1 errors, 2 warnings, 3 information, its default): errors are kept; the configuration
+banner and the warnings it prints on stderr for every encoded video (its preset mapping,
+thread priorities it may not set) are not, since no setting here changes them. A level the
+user set is left as it is."""
+
 _RENAME_EXCHANGE = 2  # linux/fs.h
 _AT_FDCWD = -100
 
@@ -199,6 +206,7 @@ class DurableDataset:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         self.recover()
+        os.environ.setdefault("SVT_LOG", SVT_ENCODER_LOG_LEVEL)
         try:
             _clone(self.root, self.staging)
             dataset = LeRobotDataset.resume(self.repo_id, root=self.staging)
