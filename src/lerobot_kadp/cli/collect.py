@@ -43,16 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-attempts", type=int, default=None)
     parser.add_argument("--push-to-hub", action="store_true", help="upload the dataset to the Hub at the end")
     parser.add_argument("--private", action="store_true")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress bars (kadp-collect's, nor those of the datasets library LeRobot writes with)")
+    parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
 
     from lerobot_kadp.data.recording import DEFAULT_IMAGE_SIZE, RecordingError, record
 
-    if args.no_progress:
-        import datasets
-
-        datasets.disable_progress_bars()
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         summary = record(

@@ -197,13 +197,15 @@ class DurableDataset:
 
         Both land in the dataset folder together, or (if anything stops this call, a kill
         included) neither does. Videos are encoded in this process (no encoder processes
-        that would outlive a killed writer).
+        that would outlive a killed writer), quietly: neither the datasets library's progress
+        bar over the episode's rows nor the video encoder's per-video banner is printed.
 
         Raises:
             Whatever LeRobot raises for a frame that does not fit the features; the dataset
             folder is then unchanged.
         """
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        from lerobot.utils.utils import SuppressProgressBars
 
         self.recover()
         os.environ.setdefault("SVT_LOG", SVT_ENCODER_LOG_LEVEL)
@@ -212,8 +214,9 @@ class DurableDataset:
             dataset = LeRobotDataset.resume(self.repo_id, root=self.staging)
             for frame in frames:
                 dataset.add_frame(frame)
-            dataset.save_episode(parallel_encoding=False)
-            dataset.finalize()
+            with SuppressProgressBars():  # the datasets library's bar over each saved episode's rows
+                dataset.save_episode(parallel_encoding=False)
+                dataset.finalize()
             _forget_cached_metadata(dataset.meta.episodes)
             _merge_episodes_metadata(self.staging, dataset.meta.data_files_size_in_mb)
             self._write_sidecars(sidecars)
