@@ -263,7 +263,51 @@ def test_the_writer_lock_names_its_live_holder_and_a_dead_holder_blocks_nobody(t
     assert not lock_path(folder).exists()
 
 
+def test_a_lock_told_whom_to_wait_for_is_taken_when_its_holder_dies(tmp_path):
+    from lerobot_kadp.data.safe_files import WriterLock, lock_path
+
+    folder = tmp_path / "data"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdout=subprocess.PIPE, text=True)
+    told = []
+
+    def stop_the_holder(busy):  # what a waiter learns, once; the holder then ends as a run would
+        told.append((busy.pid, busy.command))
+        holder.send_signal(signal.SIGKILL)
+
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with WriterLock(folder, on_busy=stop_the_holder) as lock:
+            assert lock.waited and json.loads(lock_path(folder).read_text())["pid"] == os.getpid()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert len(told) == 1 and told[0][0] == holder.pid and "python" in told[0][1]
+    with WriterLock(folder, on_busy=stop_the_holder) as lock:  # free: taken at once, nobody told
+        assert not lock.waited
+    assert len(told) == 1
+
+
 SMALL_ENV = {"pointcloud_resolution": (16, 16), "pointcloud_cameras": ("front",)}
+
+
+def test_a_recording_that_waited_for_another_writer_continues_what_it_left(tmp_path):
+    """Two runs of one task start together: the second waits, then finds the first's episodes."""
+    from lerobot_kadp.data.recording import record
+
+    root = tmp_path / "pick"
+    assert record("PickCube-v0", 1, root, REPO_ID, num_points=64, progress=False, env_kwargs=SMALL_ENV)["complete"]
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(root)], stdout=subprocess.PIPE, text=True)
+    waited_for = []
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        summary = record("PickCube-v0", 1, root, REPO_ID, num_points=64, progress=False, env_kwargs=SMALL_ENV,
+                         on_writer_busy=lambda busy: (waited_for.append(busy.pid), holder.kill()))
+    finally:
+        holder.kill()
+        holder.wait()
+    # Not "a dataset already exists": the episode recorded before is used, none recorded twice.
+    assert waited_for == [holder.pid] and summary["complete"] and summary["episodes_kept"] == 1
+    assert _progress(root)["attempts"] == 1
 
 
 def test_resume_trusts_the_dataset_over_a_progress_file_that_counts_more(tmp_path, caplog):

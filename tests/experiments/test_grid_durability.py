@@ -23,6 +23,7 @@ from helpers.cli import script
 from lerobot_kadp.experiments.grid import (
     Cell,
     CellStillRunningError,
+    cell_lock,
     finished_launch,
     launch_path,
     quickstart_command,
@@ -134,15 +135,20 @@ def test_a_cell_still_running_from_a_killed_grid_is_not_launched_twice(tmp_path)
         orphan.wait()
 
 
-def test_a_second_grid_on_a_live_output_is_refused_naming_the_first(tmp_path):
-    output = tmp_path / "grid"
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(output)], stdout=subprocess.PIPE, text=True)
+def test_a_cell_another_grid_runs_is_left_to_it_naming_it(tmp_path):
+    """Two grids in one output folder: the second neither refuses the folder nor runs the first's cell."""
+    output, cell = tmp_path / "grid", Cell("PickCube-v0", "KADP", 1000)
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(cell_lock(output, cell).folder)],
+                              stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
-        done = subprocess.run([script("kadp-experiment"), "run", "--tasks", "PickCube-v0", "--output", str(output),
-                               "--no-progress"], capture_output=True, text=True, timeout=600, check=False)
-        assert done.returncode == 2, done.stderr[-2000:]
-        assert f"PID {holder.pid}" in done.stderr and "Traceback" not in done.stderr
+        done = subprocess.run([script("kadp-experiment"), "run", "--tasks", "PickCube-v0", "--variants", "KADP",
+                               "--seeds", "1000", "--output", str(output), "--no-progress"],
+                              capture_output=True, text=True, timeout=600, check=False)
     finally:
         holder.send_signal(signal.SIGKILL)
         holder.wait()
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"run by PID {holder.pid}" in done.stdout and "1 run(s) left to the other kadp-experiment" in done.stdout
+    assert not (output / cell.task / f"{cell.name}.log").exists() and not launch_path(output, cell).exists()
+    assert (output / "results.md").is_file() and not result_path(output, cell).exists()

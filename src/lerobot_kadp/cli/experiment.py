@@ -11,7 +11,9 @@ grid. ``report`` renders ``results.md`` and a chart from the result files; ``pub
 the result files, the report, its charts and a slim strip of frames per run into the
 repository's results pages. Files are
 replaced atomically, so a kill at any instant leaves no half-written result, report or
-chart; one ``run`` at a time per ``--output`` (another is refused with exit code 2).
+chart. Two ``run`` may share an ``--output`` (one per core, e.g. different variants): a cell
+that another live ``run`` is running is left to it, and runs of one task wait for its
+recording rather than record it twice.
 """
 
 from __future__ import annotations
@@ -21,7 +23,6 @@ import signal
 import sys
 from pathlib import Path
 
-from lerobot_kadp.data.safe_files import WriterBusyError
 from lerobot_kadp.experiments.grid import (
     CellStillRunningError,
     grid,
@@ -78,8 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {name: getattr(args, name) for name in ("steps", "batch_size", "episodes", "eval_episodes") if getattr(args, name)}
     signal.signal(signal.SIGTERM, _interrupt)  # so that the running cell's processes are stopped too
     try:
-        run_grid(args.output, cells, overrides, progress=not args.no_progress, reuse_training=args.reuse_training)
-    except (WriterBusyError, CellStillRunningError) as error:
+        elsewhere = run_grid(args.output, cells, overrides, progress=not args.no_progress,
+                             reuse_training=args.reuse_training)
+    except CellStillRunningError as error:
         print(f"kadp-experiment: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -87,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
               "(run the same command again to continue)", file=sys.stderr)
         return 130
     print(write_report(args.output).read_text())
+    if elsewhere:
+        print(f"{len(elsewhere)} run(s) left to the other kadp-experiment running them "
+              f"({', '.join(cell.name for cell in elsewhere)}): each joins {args.output / 'results.md'} when it "
+              "finishes", flush=True)
     return 0
 
 

@@ -29,6 +29,10 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from lerobot_kadp.data.safe_files import WriterBusyError
 
 
 EVAL_SEED = 1000
@@ -214,6 +218,13 @@ def _reads_cameras(args) -> bool:
     return not (args.policy_type == "kadp" and "--policy.observation=pointcloud" in args.policy_arg)
 
 
+def _say_waiting(busy: WriterBusyError) -> None:
+    """What a run says while another process (a kadp-quickstart beside it, say) records into its --data."""
+    who = f"PID {busy.pid}" if busy.pid is not None else "another process"
+    print(f"  waiting for {who} ({busy.command or 'command unknown'}), which is recording into {busy.folder}; "
+          "its episodes are then used (and topped up if fewer)", flush=True)
+
+
 def _record_demonstrations(args, task: str) -> tuple[str, Path]:
     """Record (or top up) the task's demonstrations; returns the dataset's repo id and folder."""
     from lerobot_kadp.data.recording import record
@@ -225,6 +236,7 @@ def _record_demonstrations(args, task: str) -> tuple[str, Path]:
     summary = record(
         task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id, num_points=args.num_points,
         cameras=args.cameras, resume=dataset_root.exists(), placement=args.recipe.placement, env_kwargs=share_kwargs,
+        on_writer_busy=_say_waiting,
     )
     print("  " + json.dumps(summary), flush=True)
     return repo_id, dataset_root

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -331,6 +331,7 @@ def record(
     env_kwargs: dict | None = None,
     progress: bool = True,
     expert: ScriptedExpert | None = None,
+    on_writer_busy: Callable[[WriterBusyError], object] | None = None,
 ) -> dict:
     """Record until ``episodes`` successful episodes exist; returns the summary figures.
 
@@ -341,12 +342,15 @@ def record(
 
     One process at a time records into ``root``: the dataset's lock file ``<root>.lock``
     is held throughout; each kept episode is written with its progress in one atomic step.
+    Another live writer of ``root`` is refused, or, with ``on_writer_busy``, waited for:
+    the callable is told who writes it, and the recording then continues (or finds complete)
+    what that writer left, as ``resume`` does.
 
     Raises:
         RecordingError: an unknown task or camera, a count below 1, nothing to record, an
             existing dataset that cannot be continued with these settings, another live
-            process writing ``root`` (its PID and command named), or an expert frame
-            holding NaN or inf.
+            process writing ``root`` without ``on_writer_busy`` (its PID and command named),
+            or an expert frame holding NaN or inf.
     """
     import gym_kadp
     from gym_kadp.experts.registry import make_expert
@@ -362,7 +366,9 @@ def record(
         raise RecordingError("nothing to observe: record a point cloud (--num-points > 0) or cameras (--cameras)")
     expert = expert if expert is not None else make_expert(task)
     try:
-        with WriterLock(root):
+        lock = WriterLock(root, on_busy=on_writer_busy)
+        with lock:
+            resume = resume or lock.waited  # the writer waited for may have started it
             env = make_recording_env(task, num_points, cameras, image_size, placement, env_kwargs)
             try:
                 settings = recording_settings(env, task, num_points, cameras, image_size, video, placement,

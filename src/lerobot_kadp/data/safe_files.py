@@ -107,22 +107,31 @@ class WriterLock:
     ends, SIGKILL included, so a lock file left by a killed process blocks nobody. The
     holder writes its PID and command line into the file for the refusal message, and
     removes the file when it releases the lock. Use as a context manager.
+
+    ``on_busy``: None refuses a lock another process holds (:class:`WriterBusyError`);
+    a callable is told who holds it (the error it would have raised, for its message),
+    once, and the lock is then waited for until that holder ends or releases it.
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, on_busy: Callable[[WriterBusyError], object] | None = None) -> None:
         self.folder = Path(folder)
         self.path = lock_path(self.folder).absolute()
+        self.on_busy = on_busy
+        self.waited = False
+        """Whether the last :meth:`acquire` waited for another holder first."""
         self._descriptor: int | None = None
 
     def acquire(self) -> Self:
-        """Take the lock at once or refuse; returns self.
+        """Take the lock, at once or (with ``on_busy``) once its holder lets go; returns self.
 
         Raises:
-            WriterBusyError: another live process (or this one) holds it.
+            WriterBusyError: another live process holds it and there is no ``on_busy``, or
+                this same process holds it (waiting would never end).
         """
         if self.path in _HELD:
             raise WriterBusyError(self.folder, os.getpid(), "this same process")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.waited = False
         while True:
             descriptor = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
@@ -131,9 +140,18 @@ class WriterLock:
                 if error.errno not in (errno.EACCES, errno.EAGAIN):
                     os.close(descriptor)
                     raise
-                pid, command = _read_holder(descriptor)
-                os.close(descriptor)
-                raise WriterBusyError(self.folder, pid, command) from None
+                busy = WriterBusyError(self.folder, *_read_holder(descriptor))
+                if self.on_busy is None:
+                    os.close(descriptor)
+                    raise busy from None
+                if not self.waited:
+                    self.on_busy(busy)
+                    self.waited = True
+                try:
+                    fcntl.lockf(descriptor, fcntl.LOCK_EX)  # blocks until the holder lets go
+                except BaseException:
+                    os.close(descriptor)
+                    raise
             # The previous holder may have removed the file between our open and our lock.
             try:
                 current = os.stat(self.path).st_ino == os.fstat(descriptor).st_ino

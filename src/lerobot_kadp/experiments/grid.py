@@ -11,8 +11,12 @@ its result is not run again: its launch file (``<output>/<task>/<cell>.launch.js
 names the command, and its finished result is adopted. After every cell the report
 (``<output>/results.md`` and PNG charts) is rendered again from all result files, so
 whatever has finished is always tabulated. Every file the grid writes is replaced
-atomically (a temporary beside it, then ``os.replace``), so none is ever half-written;
-one grid at a time runs in an output folder (``<output>.lock``).
+atomically (a temporary beside it, then ``os.replace``), so none is ever half-written.
+Several grids may run in one output folder at once (one per core, say): each cell is run by
+one process at a time (it holds ``<output>/<task>/<cell>.lock`` while it runs), a grid leaves a
+cell that another live grid runs to that grid, and reports are rendered one at a time
+(``<output>.lock``). Cells of one task share its recording: a cell that finds another
+recording it waits for that recording, then uses it.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lerobot_kadp.data.safe_files import (
+    WriterBusyError,
     WriterLock,
     replace_atomically,
     write_text_atomically,
@@ -240,24 +245,41 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_
     return result
 
 
+def cell_lock(output: Path, cell: Cell) -> WriterLock:
+    """The lock a grid holds while it runs ``cell``: ``<output>/<task>/<cell>.lock``."""
+    return WriterLock(output / cell.task / cell.name)
+
+
 def run_grid(
     output: Path, cells: list[Cell], overrides: dict[str, int | float], progress: bool = True,
     reuse_training: bool = False,
-) -> None:
-    """Run every unfinished cell in order, rendering the report after each.
+) -> list[Cell]:
+    """Run every unfinished cell in order, rendering the report after each; returns the cells
+    left to other grids (unfinished cells that another live process was running).
 
     Raises:
-        WriterBusyError: another live kadp-experiment runs a grid in ``output``.
         CellStillRunningError, RuntimeError: see :func:`run_cell`.
     """
-    with WriterLock(output):
-        todo = [cell for cell in cells if not result_path(output, cell).is_file()]
-        print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
-        for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
+    todo = [cell for cell in cells if not result_path(output, cell).is_file()]
+    print(f"{len(cells) - len(todo)} of {len(cells)} runs already finished; {len(todo)} to go", flush=True)
+    elsewhere = []
+    for cell in tqdm(todo, desc="runs", unit="run", disable=not progress):
+        try:
+            lock = cell_lock(output, cell).acquire()
+        except WriterBusyError as busy:
+            tqdm.write(f"== {cell.name}: run by PID {busy.pid} ({busy.command or 'command unknown'}); left to it")
+            elsewhere.append(cell)
+            continue
+        try:
+            if result_path(output, cell).is_file():  # another grid finished it since this one started
+                continue
             tqdm.write(f"== {cell.name}: {' '.join(quickstart_command(output, cell, overrides, reuse_training))}")
             result = run_cell(output, cell, overrides, reuse_training)
             tqdm.write(f"   {cell.name}: {result['success_rate_percent']:.0f}% in {result['wall_minutes']} min")
-            write_report(output)
+        finally:
+            lock.release()
+        write_report(output)
+    return elsewhere
 
 
 def load_results(output: Path) -> list[dict]:
@@ -330,7 +352,14 @@ def results_table(results: list[dict]) -> str:
 
 
 def write_report(output: Path) -> Path:
-    """Render ``results.md`` (and a success chart) from every finished run."""
+    """Render ``results.md`` (and a success chart) from every finished run; one process at a
+    time (``<output>.lock``: a second waits for the first)."""
+    with WriterLock(output, on_busy=lambda busy: None):
+        return _write_report(output)
+
+
+def _write_report(output: Path) -> Path:
+    """:func:`write_report`'s work, done while holding the output folder's lock."""
     results = load_results(output)
     text = (
         "# KADP and the paper's baselines on gym_kadp\n\n"
