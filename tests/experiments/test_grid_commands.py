@@ -29,6 +29,24 @@ def test_every_camera_variant_is_a_known_variant_and_the_grid_accepts_it():
     assert {c.variant for c in cells} == CAMERA_VARIANTS
 
 
+def test_the_lerobot_variants_flags_are_valid_settings_of_lerobots_own_policies():
+    """Each LeRobot variant's flags build LeRobot's config (its own checks run), with the settings asked for."""
+    import draccus
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+    configs = {"act": ACTConfig, "diffusion": DiffusionConfig}
+    for name, flags in VARIANTS.items():
+        if not name.startswith("LeRobot-"):
+            continue
+        policy_type = next(flag.split("=", 1)[1] for flag in flags if flag.startswith("--policy.type="))
+        args = [flag.replace("--policy.", "--") for flag in flags if not flag.startswith("--policy.type=")]
+        config = draccus.parse(configs[policy_type], args=args)
+        for flag in args:
+            key, value = flag.removeprefix("--").split("=", 1)
+            assert str(getattr(config, key)).replace(" ", "").strip("()[]") == value.strip("[]"), (name, key)
+
+
 def test_publish_copies_results_report_and_charts_whole(tmp_path):
     import json
     import shutil

@@ -114,6 +114,8 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
     "LeRobot-Diffusion": ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]"),
+    "LeRobot-Diffusion-16-8": ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]", "--policy.horizon=16",
+                               "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
 alone, and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
@@ -122,14 +124,15 @@ LeRobot's policies keep their published defaults except where they do not fit th
 machines: ACT predicts 20 steps (2 s at 10 Hz, as its 100 steps are 2 s at ALOHA's 50 Hz) and
 executes 10; Diffusion's U-Net is (64, 128, 256), the size of KADP's ``cpu`` preset, since its
 default (512, 1024, 2048; 278 M parameters) takes 11 s per step on one CPU thread; it keeps
-LeRobot 0.6's chunk (64 predicted steps, 32 executed). Both vision backbones start from random
-weights (none can be downloaded here)."""
+LeRobot 0.6's chunk (64 predicted steps, 32 executed); ``LeRobot-Diffusion-16-8`` has the
+original Diffusion Policy's chunk for 10 Hz tasks instead (16 predicted, 8 executed). Both vision
+backbones start from random weights (none can be downloaded here)."""
 
 CAMERAS: tuple[str, ...] = ("front", "wrist")
 """The cameras the camera variants record and read: a fixed front view and one on the hand,
 as LeRobot users mount them (96 x 96 pixels each)."""
 
-CAMERA_VARIANTS = frozenset({"KADP-RGB", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion"})
+CAMERA_VARIANTS = frozenset({"KADP-RGB", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
 """Variants trained on demonstrations recorded with :data:`CAMERAS` (and the cloud, the same
 episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 
