@@ -34,7 +34,7 @@ def test_collect_writes_a_dataset_lerobot_loads(tmp_path):
     assert frame["observation.images.front"].shape[0] == 3
     assert frame["task"] == "Pick up the red cube and lift it."
     # The recorded actions are the env's own action format: joints inside limits + gripper flag.
-    actions = np.stack([dataset[i]["action"].numpy() for i in range(dataset.num_frames)])
+    actions = np.array(dataset.hf_dataset.data.column("action").to_pylist())  # the column, no frame decoded
     assert set(np.unique(actions[:, 7])) <= {0.0, 1.0}
     assert dataset.meta.robot_type == "panda"
 
