@@ -18,7 +18,7 @@ def test_collect_writes_a_dataset_lerobot_loads(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = tmp_path / "pick"
-    done = collect(root, "--episodes", "2", "--cameras", "front,wrist")
+    done = collect(root, "--episodes", "2", "--cameras", "front,wrist", "--image-size", "48")
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["episodes_kept"] == 2 and summary["attempts"] >= 2
