@@ -15,7 +15,7 @@ atomically (a temporary beside it, then ``os.replace``), so none is ever half-wr
 Several grids may run in one output folder at once (one per core, say): each cell is run by
 one process at a time (it holds ``<output>/<task>/<cell>.lock`` while it runs), a grid leaves a
 cell that another live grid runs to that grid, and reports are rendered one at a time
-(``<output>.lock``). Cells of one task share its recording: a cell that finds another
+(``<output>/results.md.lock``). Cells of one task share its recording: a cell that finds another
 recording it waits for that recording, then uses it.
 """
 
@@ -351,10 +351,19 @@ def results_table(results: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+REPORT_NAME = "results.md"
+"""The grid's report, in its output folder, beside its charts."""
+
+
+def _say_report_busy(busy: WriterBusyError) -> None:
+    print(f"waiting for PID {busy.pid} ({busy.command or 'command unknown'}) to finish writing the report",
+          file=sys.stderr, flush=True)
+
+
 def write_report(output: Path) -> Path:
     """Render ``results.md`` (and a success chart) from every finished run; one process at a
-    time (``<output>.lock``: a second waits for the first)."""
-    with WriterLock(output, on_busy=lambda busy: None):
+    time (``<output>/results.md.lock``: a second waits for the first, saying so)."""
+    with WriterLock(output / REPORT_NAME, on_busy=_say_report_busy):
         return _write_report(output)
 
 
@@ -378,7 +387,7 @@ def _write_report(output: Path) -> Path:
     if strips:
         text += "\nOne successful and one failed evaluation episode per run (`kadp-experiment publish`):\n\n"
         text += "".join(f"- [{strip.stem}](strips/{strip.name})\n" for strip in strips)
-    return write_text_atomically(output / "results.md", text)
+    return write_text_atomically(output / REPORT_NAME, text)
 
 
 def _placement_heatmaps(output: Path, results: list[dict]) -> dict[str, Path]:

@@ -12,7 +12,7 @@ import shutil
 from pathlib import Path
 
 from lerobot_kadp.data.safe_files import replace_atomically
-from lerobot_kadp.experiments.grid import write_report
+from lerobot_kadp.experiments.grid import REPORT_NAME, write_report
 from lerobot_kadp.experiments.strips import strip
 
 STRIP_FRAMES = 4
@@ -44,7 +44,7 @@ def publish(grid_folder: Path, destination: Path) -> dict[str, int]:
             counts["strips"] += 1
         else:
             counts["no_run_folder"] += 1
-    for chart in [grid_folder / "results.md", *sorted(grid_folder.glob("*.png"))]:
+    for chart in [grid_folder / REPORT_NAME, *sorted(grid_folder.glob("*.png"))]:
         _copy(chart, destination / chart.name)
         counts["charts"] += chart.suffix == ".png"
     return counts
