@@ -368,7 +368,7 @@ def write_report(output: Path) -> Path:
 
 
 def _write_report(output: Path) -> Path:
-    """:func:`write_report`'s work, done while holding the output folder's lock."""
+    """:func:`write_report`'s work, done while holding the report's lock."""
     results = load_results(output)
     text = (
         "# KADP and the paper's baselines on gym_kadp\n\n"

@@ -102,6 +102,8 @@ def recipe_for(task: str) -> TaskRecipe:
     return RECIPES[task]
 
 
+_LEROBOT_DIFFUSION = ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]")
+
 VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP": (),
     "DP3-Joint": ("--policy.action_space=joint",),
@@ -113,9 +115,8 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP-RGB": ("--policy.observation=cameras",),
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
-    "LeRobot-Diffusion": ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]"),
-    "LeRobot-Diffusion-16-8": ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]", "--policy.horizon=16",
-                               "--policy.n_action_steps=8"),
+    "LeRobot-Diffusion": _LEROBOT_DIFFUSION,
+    "LeRobot-Diffusion-16-8": (*_LEROBOT_DIFFUSION, "--policy.horizon=16", "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
 alone, and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
