@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from lerobot_kadp.experiments.grid import (
+    REPORT_NAME,
     CellStillRunningError,
     grid,
     run_grid,
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     print(write_report(args.output).read_text())
     if elsewhere:
         print(f"{len(elsewhere)} run(s) left to the other kadp-experiment running them "
-              f"({', '.join(cell.name for cell in elsewhere)}): each joins {args.output / 'results.md'} when it "
+              f"({', '.join(cell.name for cell in elsewhere)}): each joins {args.output / REPORT_NAME} when it "
               "finishes", flush=True)
     return 0
 
