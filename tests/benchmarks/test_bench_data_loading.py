@@ -10,7 +10,7 @@ import json
 import math
 
 import pytest
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 
 from lerobot_kadp.benchmarks.data_loading import ColumnViewReader, ShippedReader, open_training_dataset
 from lerobot_kadp.data.lerobot06_in_memory_patch import same_sample
@@ -93,6 +93,6 @@ def test_on_a_camera_recording_the_cli_times_lerobots_video_reading_against_memo
 
 
 def test_a_folder_that_is_not_a_dataset_is_rejected_before_any_work(tmp_path):
-    done = run(script("kadp-bench"), "data-loading", "--dataset-root", str(tmp_path))
+    done = run_entry_point("kadp-bench", "data-loading", "--dataset-root", str(tmp_path))
     assert done.returncode == 2
     assert "meta/info.json" in done.stderr and str(tmp_path) in done.stderr

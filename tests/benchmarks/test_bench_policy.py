@@ -11,7 +11,7 @@ import pytest
 import json
 import math
 
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 from helpers.cli import collect
 
 from lerobot_kadp.benchmarks.policy_variants import KADP_VARIANTS, REFERENCE, known_variants
@@ -100,7 +100,7 @@ def test_the_training_step_table_gives_each_part_its_share_of_the_step_and_of_di
 
 
 def test_unknown_variant_names_the_known_ones():
-    done = run(script("kadp-bench"), "policy", "--variants", "kadp", "dp4")
+    done = run_entry_point("kadp-bench", "policy", "--variants", "kadp", "dp4")
     assert done.returncode == 2
     assert "dp4" in done.stderr
     for name in known_variants():
@@ -163,6 +163,6 @@ def test_a_trained_checkpoint_is_timed_with_its_own_weights(tmp_path):
 
 
 def test_a_folder_without_a_saved_policy_is_rejected_before_any_work(tmp_path):
-    done = run(script("kadp-bench"), "policy", "--kadp-checkpoint", str(tmp_path))
+    done = run_entry_point("kadp-bench", "policy", "--kadp-checkpoint", str(tmp_path))
     assert done.returncode == 2
     assert "config.json" in done.stderr and "pretrained_model" in done.stderr

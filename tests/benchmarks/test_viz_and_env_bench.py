@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 from helpers.cli import collect
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -36,9 +36,9 @@ def test_viz_renders_a_dataset_frame_and_a_rerun_recording(tmp_path):
 
 
 def test_viz_rejects_two_sources_and_unknown_tasks(tmp_path):
-    both = run(script("kadp-viz"), "--task", "PickCube-v0", "--root", str(tmp_path))
+    both = run_entry_point("kadp-viz", "--task", "PickCube-v0", "--root", str(tmp_path))
     assert both.returncode == 2 and "exactly one source" in both.stderr
-    unknown = run(script("kadp-viz"), "--task", "Juggle-v0")
+    unknown = run_entry_point("kadp-viz", "--task", "Juggle-v0")
     assert unknown.returncode == 2 and "known" in unknown.stderr
 
 

@@ -8,7 +8,7 @@ from lerobot.processor import PolicyProcessorPipeline
 
 import lerobot_policy_kadp  # noqa: F401  (registers the steps the saved pipeline names)
 from helpers.checkpoints import TINY_CHECKPOINT_POINTS
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 from lerobot_kadp.policy.depth_pointcloud import DepthToPointCloudProcessorStep
 
 CAMERA = {
@@ -37,13 +37,13 @@ def test_a_real_arms_calibration_file_gives_a_deployable_copy(tiny_checkpoint, t
 def test_a_real_arm_must_say_where_its_workspace_is(tiny_checkpoint, tmp_path):
     cameras = tmp_path / "cameras.json"
     cameras.write_text(json.dumps([CAMERA]))
-    done = run(script("kadp-add-depth-step"), f"--policy_path={tiny_checkpoint}", f"--output_dir={tmp_path / 'x'}",
+    done = run_entry_point("kadp-add-depth-step", f"--policy_path={tiny_checkpoint}", f"--output_dir={tmp_path / 'x'}",
                f"--cameras_file={cameras}")
     assert done.returncode == 2
     assert "--crop_low --crop_high --max_depth" in done.stderr
     assert not (tmp_path / "x").exists()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps([{**CAMERA, "fx": -1}]))
-    done = run(script("kadp-add-depth-step"), f"--policy_path={tiny_checkpoint}", f"--output_dir={tmp_path / 'y'}",
+    done = run_entry_point("kadp-add-depth-step", f"--policy_path={tiny_checkpoint}", f"--output_dir={tmp_path / 'y'}",
                f"--cameras_file={bad}", "--crop_low=[0,0,0]", "--crop_high=[1,1,1]", "--max_depth=1")
     assert done.returncode == 2 and "focal length fx" in done.stderr

@@ -7,7 +7,7 @@ import pytest
 import json
 from pathlib import Path
 
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 
 
 def test_bench_kinematics_prints_json_figures(tmp_path):
@@ -40,7 +40,7 @@ def test_bench_kinematics_table_names_the_reference():
 
 
 def test_bench_rejects_unknown_node_set():
-    done = run(script("kadp-bench"), "kinematics", "--nodes", "node9")
+    done = run_entry_point("kadp-bench", "kinematics", "--nodes", "node9")
     assert done.returncode == 2
     assert "node8" in done.stderr
 
@@ -58,7 +58,7 @@ def test_train_ik_mlp_writes_a_loadable_file_and_never_overwrites(tmp_path):
     before = out.read_bytes()
     assert IKMLP.load(out).settings.hidden_dim == 32
 
-    again = run(*args)
+    again = run_entry_point("kadp-train-ik-mlp", *args[1:])
     assert again.returncode == 2 and "--overwrite" in again.stderr
     assert out.read_bytes() == before
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 
 pytestmark = pytest.mark.e2e  # kadp-diagnose has its default-run test (pose-space-round-trip)
 
@@ -27,8 +27,8 @@ def test_offsets_are_counted_and_recorded(tmp_path):
 
 
 def test_a_task_without_a_cube_is_refused_before_any_episode():
-    done = run(script("kadp-diagnose"), "grasp-tolerance", "--task", "OpenDoor-v0", "--seeds", "1000-1001")
+    done = run_entry_point("kadp-diagnose", "grasp-tolerance", "--task", "OpenDoor-v0", "--seeds", "1000-1001")
     assert done.returncode == 2
     assert "OpenDoor-v0 has no cube" in done.stderr and "dx_mm" not in done.stdout
-    bad = run(script("kadp-diagnose"), "grasp-tolerance", "--offsets", "5")
+    bad = run_entry_point("kadp-diagnose", "grasp-tolerance", "--offsets", "5")
     assert bad.returncode == 2 and "an offset is 'dx,dy' in millimetres" in bad.stderr

@@ -18,11 +18,15 @@ def test_kadp_policy_type_known_after_lerobot_plugin_discovery():
         "register_third_party_plugins()\n"
         "print(sorted(PreTrainedConfig.get_known_choices()))\n"
         "print(PreTrainedConfig.get_choice_class('kadp').__name__)\n"
+        # Discovery imports lerobot_policy_kadp, which must register the plugin's processor steps.
+        "from lerobot.processor import ProcessorStepRegistry\n"
+        "print(ProcessorStepRegistry.get('kadp_depth_to_pointcloud').__name__)\n"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "'kadp'" in done.stdout
     assert "KADPConfig" in done.stdout
+    assert done.stdout.strip().splitlines()[-1] == "DepthToPointCloudProcessorStep"
 
 
 def test_config_defaults_follow_the_paper():

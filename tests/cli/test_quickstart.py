@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import time
 
 import pytest
 
-from helpers.cli import run, script
+from helpers.cli import run, run_entry_point, script
 
 
 @pytest.mark.e2e
@@ -50,12 +54,46 @@ def test_quickstart_records_trains_evaluates_and_reports(tmp_path):
     assert again.returncode == 2 and "--overwrite-training" in again.stderr
 
 
+@pytest.mark.e2e
+def test_a_killed_training_resumes_from_its_last_checkpoint_and_keeps_only_the_last(tmp_path):
+    from lerobot_kadp.experiments.training_checkpoints import resumable_checkpoint
+
+    out, steps = tmp_path / "qs", 60
+    args = ("--episodes", "1", "--num-points", "64", "--steps", str(steps), "--checkpoint-every", "20",
+            "--batch-size", "2", "--eval-episodes", "1", "--output", str(out))
+    with (tmp_path / "killed.log").open("w") as log:
+        first = subprocess.Popen([script("kadp-quickstart"), *args], stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        deadline = time.monotonic() + 600
+        while resumable_checkpoint(out / "train") is None:
+            assert first.poll() is None and time.monotonic() < deadline, (tmp_path / "killed.log").read_text()[-3000:]
+            time.sleep(0.05)
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)  # lerobot-train and its data workers too
+        first.wait()
+    saved = resumable_checkpoint(out / "train")
+    assert 20 <= saved.step < steps
+
+    other = run_entry_point("kadp-quickstart", *args, "--seed", "7", "--resume-training")
+    assert other.returncode == 2 and "--seed=7" in other.stderr and "--overwrite-training" in other.stderr
+
+    done = run(script("kadp-quickstart"), *args, "--resume-training", timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert f"resuming the training of kadp (defaults) at step {saved.step} of {steps}" in done.stdout
+    result = json.loads((out / "result.json").read_text())
+    assert result["resumed_from_step"] == saved.step and result["steps"] == steps
+    first_launch, resumed = (out / "train.log").read_text().split("--resume=true\n")  # one log, both launches
+    assert f"step:{steps} " not in first_launch and f"step:{steps} " in resumed
+    assert sorted(p.name for p in (out / "train" / "checkpoints").iterdir()) == [f"{steps:06d}", "last"]
+
+
 def test_quickstart_refuses_bad_flags_before_any_work(tmp_path):
-    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
+    bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
     assert bad.returncode == 2 and "--policy.NAME=VALUE" in bad.stderr
-    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--policy-arg=--policy.optimizer_lr=1")
+    bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--policy-arg=--policy.optimizer_lr=1")
     assert bad.returncode == 2 and "--lr" in bad.stderr
-    bad = run(script("kadp-quickstart"), "--output", str(tmp_path / "bad"), "--task", "NoSuchTask-v0")
+    bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--task", "NoSuchTask-v0")
     assert bad.returncode == 2 and "unknown task 'NoSuchTask-v0'" in bad.stderr
     assert not (tmp_path / "bad").exists()
 

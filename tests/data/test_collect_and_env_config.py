@@ -11,7 +11,7 @@ import pytest
 
 from lerobot_kadp.errors import SettingError
 
-from helpers.cli import collect, run, script
+from helpers.cli import collect, run, run_entry_point, script
 
 
 def test_collect_writes_a_dataset_lerobot_loads(tmp_path):
@@ -122,7 +122,7 @@ def test_collect_never_overwrites_and_resumes(tmp_path):
 
 
 def test_collect_rejects_an_unknown_task(tmp_path):
-    done = run(script("kadp-collect"), "--task", "Juggle-v0", "--root", str(tmp_path / "x"), "--no-progress")
+    done = run_entry_point("kadp-collect", "--task", "Juggle-v0", "--root", str(tmp_path / "x"), "--no-progress")
     assert done.returncode == 2
     assert "known tasks" in done.stderr and "PickCube-v0" in done.stderr
     assert not (tmp_path / "x").exists()

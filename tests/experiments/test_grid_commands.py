@@ -20,6 +20,8 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
     assert command[command.index("--data") + 1] == str(data_folder(tmp_path, act))
     assert "--policy-arg=--policy.type=act" in command and command[command.index("--steps") + 1] == "10"
     assert "--cameras" not in quickstart_command(tmp_path, cloud, {})
+    # A cell run again continues the training its killed launch left (same command), else replaces it.
+    assert {"--resume-training", "--overwrite-training"} <= set(command) and "--reuse-training" not in command
 
 
 def test_every_camera_variant_is_a_known_variant_and_the_grid_accepts_it():
@@ -51,7 +53,7 @@ def test_publish_copies_results_report_and_charts_whole(tmp_path):
     import json
     import shutil
 
-    from helpers.cli import run, script
+    from helpers.cli import run, run_entry_point, script
 
     committed = sorted((Path(__file__).resolve().parents[2] / "docs/results/experiment/results").glob(
         "PushButtonElbow-v0__*.json"))[:3]
@@ -66,5 +68,5 @@ def test_publish_copies_results_report_and_charts_whole(tmp_path):
     assert "PushButtonElbow-v0" in (dest / "results.md").read_text() and (dest / "success.png").is_file()
     assert not list(dest.rglob("*.partial"))
     assert f"copied {len(committed)} results, 0 strips" in done.stdout
-    refused = run(script("kadp-experiment"), "publish", "--output", str(tmp_path / "nothing"), "--dest", str(dest))
+    refused = run_entry_point("kadp-experiment", "publish", "--output", str(tmp_path / "nothing"), "--dest", str(dest))
     assert refused.returncode == 2 and "not a kadp-experiment grid" in refused.stderr

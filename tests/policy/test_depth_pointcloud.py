@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -308,14 +306,8 @@ def test_a_masked_view_that_keeps_nothing_is_an_occlusion_when_another_sees(scen
     np.testing.assert_array_equal(both.observation(frame)[POINTCLOUD_KEY], alone.observation(frame)[POINTCLOUD_KEY])
 
 
-def test_registered_when_lerobot_loads_the_plugin():
-    """LeRobot's plugin discovery imports lerobot_policy_kadp; that must register the step."""
-    script = (
-        "import lerobot_policy_kadp\n"
-        "from lerobot.processor import ProcessorStepRegistry\n"
-        "print(ProcessorStepRegistry.get('kadp_depth_to_pointcloud').__name__)\n"
-    )
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "DepthToPointCloudProcessorStep"
+def test_importing_the_plugin_registers_the_step():
+    """LeRobot's plugin discovery imports lerobot_policy_kadp (tests/cli/test_plugin.py runs it)."""
+    import lerobot_policy_kadp  # noqa: F401
+
     assert ProcessorStepRegistry.get("kadp_depth_to_pointcloud") is DepthToPointCloudProcessorStep

@@ -4,7 +4,9 @@
    the output folder, so a second run reuses them);
 2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``, at learning rate
    ``--lr`` (1e-3 rather than the paper's 1e-4, which suits its long GPU schedule; why:
-   ``docs/policy.md``, the ``optimizer_lr`` option);
+   ``docs/policy.md``, the ``optimizer_lr`` option), with a checkpoint every
+   ``--checkpoint-every`` steps (:data:`CHECKPOINT_EVERY_STEPS`), so that ``--resume-training`` continues a killed run
+   from its last one (a finished run keeps only its last checkpoint);
 3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
@@ -39,6 +41,17 @@ EVAL_SEED = 1000
 """lerobot-eval's first episode seed; demonstrations are recorded from seed 0, far below."""
 
 
+CHECKPOINT_EVERY_STEPS = 1000
+"""``--checkpoint-every``'s default: a killed run loses at most these steps (a KADP-RGB
+checkpoint, weights and optimizer state, is about 250 MB; a point-cloud one about 60 MB)."""
+
+TRAIN_COMMAND_FILE = "train_command.json"
+"""``<output>/train_command.json``: the lerobot-train command (by program name) of the run in
+``<output>/train``, written before it starts; ``--resume-training`` continues only that command."""
+
+RESUME_IGNORED_FLAGS = ("--num_workers=", "--save_freq=")
+"""lerobot-train flags that may differ between a run and the command that resumes it."""
+
 LEROBOT_NUM_WORKERS = 4
 """lerobot-train's own default number of dataloader workers."""
 
@@ -52,8 +65,9 @@ def default_num_workers(cpu_count: int | None) -> int:
     return max(1, min(LEROBOT_NUM_WORKERS, (cpu_count or 2) - 1))
 
 
-def _run(command: list[str], log: Path) -> None:
-    """Run a CLI, streaming its output to the terminal and to a log file.
+def _run(command: list[str], log: Path, append: bool = False) -> None:
+    """Run a CLI, streaming its output to the terminal and to a log file (``append``: after
+    what the log holds, as a resumed run continues its log).
 
     Torch gets one thread unless OMP_NUM_THREADS says otherwise: the cpu preset's small
     batches gain little from a second thread, and on a busy 2-core machine two spinning
@@ -61,7 +75,8 @@ def _run(command: list[str], log: Path) -> None:
     """
     print("$ " + " ".join(command), flush=True)
     environment = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
-    with log.open("w") as handle:
+    with log.open("a" if append else "w") as handle:
+        handle.write("$ " + " ".join(command) + "\n")
         process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment
         )
@@ -156,6 +171,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=int, default=None,
                         help="training batch (default: the recipe's; its camera budget when the policy reads "
                              "--cameras)")
+    parser.add_argument("--checkpoint-every", type=int, default=CHECKPOINT_EVERY_STEPS, metavar="STEPS",
+                        help="lerobot-train saves a checkpoint every STEPS steps and at the last, so that "
+                             "--resume-training loses at most STEPS of a killed run (default: %(default)s)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (default: the recipe's)")
     parser.add_argument("--num-workers", type=int, default=default_num_workers(os.cpu_count()),
                         help="dataloader workers (default: lerobot-train's 4, at most one fewer than the cores)")
@@ -165,7 +183,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--policy-arg", action="append", default=[], metavar="FLAG",
                         help="extra lerobot-train policy flag, e.g. --policy-arg=--policy.action_space=ee (repeatable); "
                              "--policy-arg=--policy.type=act trains one of LeRobot's own policies instead")
-    parser.add_argument("--overwrite-training", action="store_true", help="replace an earlier training run")
+    parser.add_argument("--overwrite-training", action="store_true",
+                        help="replace an earlier training run (with --resume-training: only one another command "
+                             "launched)")
+    parser.add_argument("--resume-training", action="store_true",
+                        help="continue an earlier training run in --output from its last checkpoint (one that "
+                             "finished is only evaluated); refused when that run was launched with other settings")
     parser.add_argument("--reuse-training", action="store_true",
                         help="evaluate the last checkpoint of an earlier training run in --output instead of training "
                              "again (e.g. after an interrupted evaluation)")
@@ -197,16 +220,19 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     args.batch_size = budget[1] if args.batch_size is None else args.batch_size
     if args.lr is None and args.policy_type == "kadp":
         args.lr = args.recipe.learning_rate
+    if args.checkpoint_every < 1:
+        parser.error(f"--checkpoint-every must be a number of steps >= 1, got {args.checkpoint_every}")
     if args.lr is not None and not args.lr > 0:
         parser.error(f"--lr must be > 0, got {args.lr}")
     args.train_dir = args.output / "train"
     checkpoint = args.train_dir / "checkpoints" / "last" / "pretrained_model"
-    if args.reuse_training and args.overwrite_training:
-        parser.error("--reuse-training and --overwrite-training exclude each other")
+    if args.reuse_training and (args.overwrite_training or args.resume_training):
+        parser.error("--reuse-training excludes --overwrite-training and --resume-training")
     if args.reuse_training and not (checkpoint / "model.safetensors").is_file():
         parser.error(f"--reuse-training needs a finished training run: {checkpoint} has no model.safetensors")
-    if args.train_dir.exists() and not (args.overwrite_training or args.reuse_training):
-        parser.error(f"{args.train_dir} exists; pass --overwrite-training, --reuse-training or another --output")
+    if args.train_dir.exists() and not (args.overwrite_training or args.reuse_training or args.resume_training):
+        parser.error(f"{args.train_dir} exists; pass --resume-training, --overwrite-training, --reuse-training or "
+                     "another --output")
     return args
 
 
@@ -225,13 +251,17 @@ def _say_waiting(busy: WriterBusyError) -> None:
           "its episodes are then used (and topped up if fewer)", flush=True)
 
 
-def _record_demonstrations(args, task: str) -> tuple[str, Path]:
-    """Record (or top up) the task's demonstrations; returns the dataset's repo id and folder."""
+def _dataset(args) -> tuple[str, Path]:
+    """The demonstrations' repo id and folder."""
+    return f"local/quickstart_{args.task.lower().replace('-', '_')}", args.data or args.output / "data"
+
+
+def _record_demonstrations(args, task: str) -> None:
+    """Record (or top up) the task's demonstrations."""
     from lerobot_kadp.data.recording import record
 
     share_kwargs = {} if args.object_point_share is None else {"object_point_share": args.object_point_share}
-    dataset_root = args.data or args.output / "data"
-    repo_id = f"local/quickstart_{args.task.lower().replace('-', '_')}"
+    repo_id, dataset_root = _dataset(args)
     print(f"[1/3] recording {args.episodes} expert demonstrations of {args.task}", flush=True)
     summary = record(
         task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id, num_points=args.num_points,
@@ -239,7 +269,6 @@ def _record_demonstrations(args, task: str) -> tuple[str, Path]:
         on_writer_busy=_say_waiting,
     )
     print("  " + json.dumps(summary), flush=True)
-    return repo_id, dataset_root
 
 
 def _policy_type_flags(args) -> list[str]:
@@ -280,28 +309,95 @@ def _env_flags(args, task: str) -> list[str]:
     return flags
 
 
-def _train(args, repo_id: str, dataset_root: Path, policy_flags: list[str], env_flags: list[str]) -> None:
+def _train_command(args, policy_flags: list[str], env_flags: list[str]) -> list[str]:
+    """The lerobot-train command of the run, by program name."""
+    repo_id, dataset_root = _dataset(args)
+    lr = [] if args.lr is None else [f"--policy.optimizer_lr={args.lr}"]
+    return [
+        "lerobot-train", *_policy_type_flags(args), *policy_flags, "--policy.device=cpu",
+        "--policy.push_to_hub=false", *lr, *args.policy_arg,
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
+        f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0",
+        f"--save_freq={min(args.steps, args.checkpoint_every)}",
+        f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={args.train_dir}",
+    ]
+
+
+def _launched_command(args) -> list[str] | None:
+    """The lerobot-train command the run in ``<output>/train`` was launched with, if it says."""
+    try:
+        command = json.loads((args.output / TRAIN_COMMAND_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return command if isinstance(command, list) else None
+
+
+def _compared(command: list[str]) -> list[str]:
+    return [flag for flag in command if not flag.startswith(RESUME_IGNORED_FLAGS)]
+
+
+def _run_to_resume(args, command: list[str]):
+    """The checkpoint ``--resume-training`` continues from, or None to train from step 0.
+
+    Raises:
+        ValueError: the run in ``<output>/train`` was launched with another command (the
+            message names the flags that differ), and ``--overwrite-training`` was not given.
+    """
+    from lerobot_kadp.experiments.training_checkpoints import resumable_checkpoint
+
+    if not args.resume_training or not args.train_dir.exists():
+        return None
+    checkpoint = resumable_checkpoint(args.train_dir)
+    if checkpoint is None:
+        return None  # killed before its first checkpoint: nothing to keep
+    launched = _launched_command(args)
+    if launched is not None and _compared(launched) == _compared(command):
+        return checkpoint
+    if args.overwrite_training:
+        return None
+    if launched is None:
+        raise ValueError(f"--resume-training: {args.train_dir} does not say which command launched it (no "
+                         f"{args.output / TRAIN_COMMAND_FILE}); pass --overwrite-training to train anew")
+    before = [flag for flag in _compared(launched) if flag not in command]
+    now = [flag for flag in _compared(command) if flag not in launched]
+    raise ValueError(f"--resume-training: the run in {args.train_dir} was launched with {before}, this command "
+                     f"asks for {now}; pass --overwrite-training as well to replace it, or another --output")
+
+
+def _train(args, command: list[str]) -> int | None:
+    """Train (or continue training) to ``args.steps``; returns the step a resumed run continued from.
+
+    A finished run keeps only its last checkpoint: the others served only resuming.
+    """
     import shutil
+
+    from lerobot_kadp.data.safe_files import write_text_atomically
+    from lerobot_kadp.experiments.training_checkpoints import prune_checkpoints, resumable_checkpoint
 
     if args.reuse_training:
         print(f"[2/3] reusing the training run in {args.train_dir}", flush=True)
-        return
-    if args.train_dir.exists():
-        shutil.rmtree(args.train_dir)
+        return None
+    lerobot_train = str(Path(sys.executable).parent / "lerobot-train")
+    checkpoint = _run_to_resume(args, command)
     variant = " ".join(args.policy_arg) or "defaults"
-    print(f"[2/3] training {args.policy_type} ({variant}) for {args.steps} steps", flush=True)
-    lr = [] if args.lr is None else [f"--policy.optimizer_lr={args.lr}"]
-    _run(
-        [
-            str(Path(sys.executable).parent / "lerobot-train"), *_policy_type_flags(args), *policy_flags,
-            "--policy.device=cpu",
-            "--policy.push_to_hub=false", *lr, *args.policy_arg,
-            f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", *env_flags, f"--steps={args.steps}",
-            f"--seed={args.seed}", f"--batch_size={args.batch_size}", "--env_eval_freq=0", f"--save_freq={args.steps}",
-            f"--log_freq={min(100, args.steps)}", f"--num_workers={args.num_workers}", f"--output_dir={args.train_dir}",
-        ],
-        args.output / "train.log",
-    )
+    if checkpoint is None:
+        if args.train_dir.exists():
+            shutil.rmtree(args.train_dir)
+        write_text_atomically(args.output / TRAIN_COMMAND_FILE, json.dumps(command, indent=2))
+        print(f"[2/3] training {args.policy_type} ({variant}) for {args.steps} steps", flush=True)
+        _run([lerobot_train, *command[1:]], args.output / "train.log")
+    elif checkpoint.step >= args.steps:
+        print(f"[2/3] the training run in {args.train_dir} finished its {checkpoint.step} steps", flush=True)
+    else:
+        print(f"[2/3] resuming the training of {args.policy_type} ({variant}) at step {checkpoint.step} of "
+              f"{args.steps}", flush=True)
+        _run([lerobot_train, f"--config_path={checkpoint.train_config}", "--resume=true"],
+             args.output / "train.log", append=True)
+    finished = resumable_checkpoint(args.train_dir)
+    if finished is None or finished.step < args.steps:
+        raise RuntimeError(f"lerobot-train ended without its step-{args.steps} checkpoint in {args.train_dir}")
+    prune_checkpoints(args.train_dir, finished)
+    return None if checkpoint is None else checkpoint.step
 
 
 def _evaluate(args, eval_flags: list[str]) -> dict:
@@ -329,13 +425,19 @@ def _evaluate(args, eval_flags: list[str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     from lerobot_kadp.experiments.recipes import env_task
 
-    args = _settle_arguments(_parser(), argv)
+    parser = _parser()
+    args = _settle_arguments(parser, argv)
     task = env_task(args.task)
+    policy_flags, env_flags = _policy_flags(args, task), _env_flags(args, task)
+    train_command = _train_command(args, policy_flags, env_flags)
+    try:
+        _run_to_resume(args, train_command)  # refused before any work
+    except ValueError as refusal:
+        parser.error(str(refusal))
     args.output.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    repo_id, dataset_root = _record_demonstrations(args, task)
-    policy_flags, env_flags = _policy_flags(args, task), _env_flags(args, task)
-    _train(args, repo_id, dataset_root, policy_flags, env_flags)
+    _record_demonstrations(args, task)
+    resumed_from_step = _train(args, train_command)
     # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
     info = _evaluate(args, [*env_flags, "--env.placement=eval25"] if args.recipe.placement else env_flags)
     eval_dir = args.output / "eval"
@@ -363,6 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         "contacts": contact_summary(args.output / "eval_episodes.jsonl", range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
         "minutes": round((time.perf_counter() - started) / 60, 1),
         "reused_training": bool(args.reuse_training),
+        "resumed_from_step": resumed_from_step,
     }
     partial = args.output / "result.json.partial"
     partial.write_text(json.dumps(result, indent=2))

@@ -5,9 +5,11 @@ are recorded once (``<output>/<task>/data``) and shared by every variant and see
 real ``lerobot-train`` and ``lerobot-eval`` run in a subprocess. A finished cell leaves
 ``<output>/results/<task>__<variant>__seed<N>.json`` (with the commit, seeds, recipe,
 figures and wall time) and is skipped by later invocations; an interrupted cell has no
-such file and starts over cleanly, its recorded demonstrations kept (kadp-collect writes
-them durably). A cell whose run finished while the grid itself was killed before writing
-its result is not run again: its launch file (``<output>/<task>/<cell>.launch.json``)
+such file and runs again, its recorded demonstrations kept (kadp-collect writes them
+durably) and its training continued from its last checkpoint (kadp-quickstart's
+``--resume-training``; a checkpoint is saved at least every ``CHECKPOINT_EVERY_STEPS``).
+A cell whose run finished while the grid itself was killed before writing its result is
+not run again: its launch file (``<output>/<task>/<cell>.launch.json``)
 names the command, and its finished result is adopted. After every cell the report
 (``<output>/results.md`` and PNG charts) is rendered again from all result files, so
 whatever has finished is always tabulated. Every file the grid writes is replaced
@@ -50,7 +52,7 @@ from lerobot_kadp.experiments.recipes import (
     variant_slug,
 )
 
-RETRAIN_FLAGS = ("--reuse-training", "--overwrite-training")
+RETRAIN_FLAGS = ("--reuse-training", "--resume-training", "--overwrite-training")
 """The cell command's flags that only say whether to train again; the run is the same either way."""
 
 
@@ -112,6 +114,8 @@ def quickstart_command(
 
     ``reuse_training``: evaluate the cell's finished training run again rather than train anew
     (an evaluation that was interrupted); a cell without a finished run trains as usual.
+    Otherwise a training run the cell's earlier launch left in its folder is continued from its
+    last checkpoint when it was launched with the same lerobot-train command, else replaced.
     """
     flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes",
              "batch_size": "--batch-size"}
@@ -119,7 +123,7 @@ def quickstart_command(
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
         "--data", str(data_folder(output, cell)), "--output", str(output / cell.task / cell.name),
-        "--reuse-training" if reuse else "--overwrite-training",
+        *(["--reuse-training"] if reuse else ["--resume-training", "--overwrite-training"]),
     ]
     if cell.variant in CAMERA_VARIANTS:
         command += ["--cameras", ",".join(CAMERAS)]
