@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml scripts/bootstrap.sh
 setup: $(STAMP)
 
 quickstart: $(STAMP)
-	$(VENV)/bin/kadp-quickstart --overwrite-training
+	$(VENV)/bin/kadp-quickstart --resume-training --overwrite-training
 
 test: $(STAMP)
 	$(PYTEST)
