@@ -83,6 +83,7 @@ def test_a_killed_training_resumes_from_its_last_checkpoint_and_keeps_only_the_l
     assert f"resuming the training of kadp (defaults) at step {saved.step} of {steps}" in done.stdout
     result = json.loads((out / "result.json").read_text())
     assert result["resumed_from_step"] == saved.step and result["steps"] == steps
+    assert result["earlier_training_minutes"] is not None  # the killed launch's time, read from its log
     first_launch, resumed = (out / "train.log").read_text().split("--resume=true\n")  # one log, both launches
     assert f"step:{steps} " not in first_launch and f"step:{steps} " in resumed
     assert sorted(p.name for p in (out / "train" / "checkpoints").iterdir()) == [f"{steps:06d}", "last"]
@@ -198,3 +199,15 @@ def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to
     assert LEROBOT_NUM_WORKERS == TrainPipelineConfig.__dataclass_fields__["num_workers"].default
     assert default_num_workers(2) == 1 and default_num_workers(1) == 1 and default_num_workers(None) == 1
     assert default_num_workers(3) == 2 and default_num_workers(16) == LEROBOT_NUM_WORKERS
+
+
+def test_a_resumed_runs_log_gives_the_minutes_of_its_earlier_launches(tmp_path):
+    from lerobot_kadp.cli.quickstart import _earlier_launches_minutes
+
+    log = tmp_path / "train.log"
+    log.write_text("$ lerobot-train --steps=60\nINFO 2026-12-22 00:50:58 ot_train.py:272 {...}\n"
+                   "Training: 33%|###| 20/60 INFO 2026-12-22 00:53:28 ot_train.py:687 Checkpoint policy after step 20\n")
+    assert _earlier_launches_minutes(log) is None  # one launch: nothing earlier
+    with log.open("a") as handle:
+        handle.write("$ lerobot-train --config_path=x --resume=true\nINFO 2026-12-22 09:00:00 ot_train.py:272 {...}\n")
+    assert _earlier_launches_minutes(log) == 2.5

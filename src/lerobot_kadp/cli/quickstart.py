@@ -75,7 +75,7 @@ def _run(command: list[str], log: Path, append: bool = False) -> None:
     """
     print("$ " + " ".join(command), flush=True)
     environment = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
-    with log.open("a" if append else "w") as handle:
+    with log.open("a" if append else "w", buffering=1) as handle:  # line by line: a kill loses no line
         handle.write("$ " + " ".join(command) + "\n")
         process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment
@@ -134,6 +134,26 @@ def _logged_samples_per_second(log: Path) -> float | None:
     """The median of lerobot-train's logged ``smp/s`` figures, if it logged any."""
     values = [float(part.split(":", 1)[1]) for part in log.read_text().split() if part.startswith("smp/s:")]
     return float(sorted(values)[len(values) // 2]) if values else None
+
+
+def _earlier_launches_minutes(log: Path) -> float | None:
+    """Minutes the launches before the last one in a training log ran (a resumed run's log holds
+    every launch, each starting with its ``$ command`` line): from each one's first to its last
+    timestamped lerobot-train line, so a killed launch's last minutes after its last line are
+    not counted. None when the log holds one launch."""
+    import re
+    from datetime import datetime
+
+    launches = log.read_text().split("\n$ ")[:-1]
+    if not launches:
+        return None
+    minutes = 0.0
+    for launch in launches:
+        stamps = [datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S")
+                  for stamp in re.findall(r"INFO (\d{4}-\d\d-\d\d \d\d:\d\d:\d\d) ", launch)]
+        if stamps:
+            minutes += (stamps[-1] - stamps[0]).total_seconds() / 60
+    return round(minutes, 1)
 
 
 def _logged_data_loading_share(log: Path) -> float | None:
@@ -466,6 +486,7 @@ def main(argv: list[str] | None = None) -> int:
         "minutes": round((time.perf_counter() - started) / 60, 1),
         "reused_training": bool(args.reuse_training),
         "resumed_from_step": resumed_from_step,
+        "earlier_training_minutes": _earlier_launches_minutes(args.output / "train.log"),
     }
     partial = args.output / "result.json.partial"
     partial.write_text(json.dumps(result, indent=2))

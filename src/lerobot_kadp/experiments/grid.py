@@ -227,7 +227,8 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_
     """Run one cell through kadp-quickstart and write its result file; returns the result.
 
     A launch of the same command that finished without its result file being written (the
-    grid was killed in between) is adopted instead of run again.
+    grid was killed in between) is adopted instead of run again. The result's ``wall_minutes``
+    count the training minutes of earlier launches that this one resumed.
 
     Raises:
         CellStillRunningError: the cell's earlier launch still runs.
@@ -240,9 +241,12 @@ def run_cell(output: Path, cell: Cell, overrides: dict[str, int | float], reuse_
     else:
         launch, result = finished
         tqdm.write(f"   {cell.name}: adopting the finished run of an earlier kadp-experiment")
+    wall_minutes = launch.get("wall_minutes", result.get("minutes"))
+    if wall_minutes is not None and result.get("earlier_training_minutes"):  # a training resumed across launches
+        wall_minutes = round(wall_minutes + result["earlier_training_minutes"], 1)
     result.update(
         variant=cell.variant, experiment_task=cell.task, commit=launch["commit"], command=launch["command"],
-        wall_minutes=launch.get("wall_minutes", result.get("minutes")),
+        wall_minutes=wall_minutes,
     )
     write_text_atomically(result_path(output, cell), json.dumps(result, indent=2))
     launch_path(output, cell).unlink(missing_ok=True)  # consumed: a later rerun of the cell launches anew
