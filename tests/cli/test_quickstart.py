@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -86,6 +87,9 @@ def test_a_killed_training_resumes_from_its_last_checkpoint_and_keeps_only_the_l
     assert result["earlier_training_minutes"] is not None  # the killed launch's time, read from its log
     first_launch, resumed = (out / "train.log").read_text().split("--resume=true\n")  # one log, both launches
     assert f"step:{steps} " not in first_launch and f"step:{steps} " in resumed
+    # The resumed launch continued from the saved step: it checkpointed only the steps after it.
+    assert re.findall(r"Checkpoint policy after step (\d+)", resumed) == [
+        str(step) for step in range(saved.step + 20, steps + 1, 20)]
     assert sorted(p.name for p in (out / "train" / "checkpoints").iterdir()) == [f"{steps:06d}", "last"]
 
 

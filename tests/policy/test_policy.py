@@ -489,13 +489,7 @@ def test_lerobot_train_then_lerobot_eval_round_trip(tmp_path, panda):
     batched = json.loads((tmp_path / "eval3" / "eval_info.json").read_text())
     assert batched["overall"]["n_episodes"] == 3 and len(batched["per_task"][0]["metrics"]["successes"]) == 3
 
-    # --resume=true continues the same run from its last checkpoint.
-    done = run(script("lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true",
-               "--steps=6", "--save_freq=6")
-    assert done.returncode == 0, done.stderr[-5000:]
-    resumed_log = done.stdout + done.stderr
-    assert "step:5" in resumed_log and "step:6" in resumed_log and "step:1 " not in resumed_log
-    assert (out / "checkpoints" / "000006" / "pretrained_model" / "model.safetensors").is_file()
+    # lerobot-train --resume=true of a KADP run killed midway: tests/cli/test_quickstart.py (e2e).
 
     loaded = KADPPolicy.from_pretrained(checkpoint)
     again = KADPPolicy.from_pretrained(checkpoint)
