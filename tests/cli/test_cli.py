@@ -98,13 +98,12 @@ def test_train_ik_mlp_mixes_in_a_datasets_joints(tmp_path):
     assert out.is_file()
 
 
-@pytest.mark.e2e
 def test_train_ik_mlp_names_the_missing_dataset_feature(tmp_path):
     root = tmp_path / "dataset"
     make_joint_dataset(root, state_key="observation.joints")
     out = tmp_path / "mlp.safetensors"
-    done = run(
-        script("kadp-train-ik-mlp"), "--output", str(out), "--steps", "10", "--no-progress",
+    done = run_entry_point(
+        "kadp-train-ik-mlp", "--output", str(out), "--steps", "10", "--no-progress",
         "--dataset-repo-id", "local/joints", "--dataset-root", str(root),
     )
     assert done.returncode == 2

@@ -1,4 +1,4 @@
-"""``kadp-diagnose grasp-tolerance`` in a subprocess: the expert aiming off, counted per offset.
+"""``kadp-diagnose grasp-tolerance``: the expert aiming off, counted per offset.
 
 A grasp aimed 16 mm short of the cube never reaches it, one aimed 5 mm to the side lifts it;
 the record names the command, the commit and the seeds. A task without a cube is refused
@@ -12,9 +12,7 @@ import json
 import pytest
 from helpers.cli import run, run_entry_point, script
 
-pytestmark = pytest.mark.e2e  # kadp-diagnose has its default-run test (pose-space-round-trip)
-
-
+@pytest.mark.e2e  # kadp-diagnose has its default-run test (pose-space-round-trip)
 def test_offsets_are_counted_and_recorded(tmp_path):
     output = tmp_path / "tolerance.json"
     done = run(script("kadp-diagnose"), "grasp-tolerance", "--task", "SO101PickCube-v0", "--seeds", "1000-1001",
