@@ -5,8 +5,9 @@
 2. trains the ``cpu`` preset of KADP with the real ``lerobot-train``, at learning rate
    ``--lr`` (1e-3 rather than the paper's 1e-4, which suits its long GPU schedule; why:
    ``docs/policy.md``, the ``optimizer_lr`` option), with a checkpoint every
-   ``--checkpoint-every`` steps (:data:`CHECKPOINT_EVERY_STEPS`), so that ``--resume-training`` continues a killed run
-   from its last one (a finished run keeps only its last checkpoint);
+   ``--checkpoint-every`` steps (:data:`CHECKPOINT_EVERY_STEPS`), so that
+   ``--resume-training`` continues a killed run from its last one (a finished run keeps
+   only its last checkpoint);
 3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
@@ -35,6 +36,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from lerobot_kadp.data.safe_files import WriterBusyError
+    from lerobot_kadp.experiments.training_checkpoints import TrainingCheckpoint
 
 
 EVAL_SEED = 1000
@@ -204,8 +206,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="extra lerobot-train policy flag, e.g. --policy-arg=--policy.action_space=ee (repeatable); "
                              "--policy-arg=--policy.type=act trains one of LeRobot's own policies instead")
     parser.add_argument("--overwrite-training", action="store_true",
-                        help="replace an earlier training run (with --resume-training: only one another command "
-                             "launched)")
+                        help="replace an earlier training run (with --resume-training: only a run launched with "
+                             "other settings)")
     parser.add_argument("--resume-training", action="store_true",
                         help="continue an earlier training run in --output from its last checkpoint (one that "
                              "finished is only evaluated); refused when that run was launched with other settings")
@@ -353,10 +355,11 @@ def _launched_command(args) -> list[str] | None:
 
 
 def _compared(command: list[str]) -> list[str]:
+    """``command`` without the flags a resume may change (:data:`RESUME_IGNORED_FLAGS`)."""
     return [flag for flag in command if not flag.startswith(RESUME_IGNORED_FLAGS)]
 
 
-def _run_to_resume(args, command: list[str]):
+def _run_to_resume(args, command: list[str]) -> TrainingCheckpoint | None:
     """The checkpoint ``--resume-training`` continues from, or None to train from step 0.
 
     Raises:
