@@ -103,6 +103,15 @@ def test_quickstart_refuses_bad_flags_before_any_work(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
+def test_reusing_a_training_killed_midway_is_refused_naming_resume(tmp_path):
+    from helpers.training_runs import write_checkpoint
+
+    write_checkpoint(tmp_path / "qs" / "train", 1000, steps=4000)
+    refused = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "qs"), "--reuse-training")
+    assert refused.returncode == 2
+    assert "stopped at step 1000" in refused.stderr and "--resume-training" in refused.stderr
+
+
 @pytest.mark.e2e
 def test_experiment_grid_runs_each_cell_once_and_reports(tmp_path):
     """kadp-experiment: one cell of the 5-demo protocol through the real CLIs, its result, the report, a skip."""

@@ -70,3 +70,15 @@ def test_publish_copies_results_report_and_charts_whole(tmp_path):
     assert f"copied {len(committed)} results, 0 strips" in done.stdout
     refused = run_entry_point("kadp-experiment", "publish", "--output", str(tmp_path / "nothing"), "--dest", str(dest))
     assert refused.returncode == 2 and "not a kadp-experiment grid" in refused.stderr
+
+
+def test_reusing_a_cells_training_needs_the_run_to_have_finished(tmp_path):
+    """A training killed midway is resumed, not evaluated as if it had finished."""
+    from helpers.training_runs import write_checkpoint
+
+    cell = Cell("PushButtonElbow-v0", "KADP", 1000)
+    train_dir = tmp_path / cell.task / cell.name / "train"
+    write_checkpoint(train_dir, 2000, steps=4000)
+    assert "--reuse-training" not in quickstart_command(tmp_path, cell, {}, reuse_training=True)
+    write_checkpoint(train_dir, 4000, steps=4000)
+    assert "--reuse-training" in quickstart_command(tmp_path, cell, {}, reuse_training=True)

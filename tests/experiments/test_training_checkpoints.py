@@ -5,36 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from helpers.training_runs import write_checkpoint
+
 from lerobot_kadp.experiments.training_checkpoints import (
     TrainingCheckpoint,
     is_whole_checkpoint,
     prune_checkpoints,
     resumable_checkpoint,
 )
-
-
-def write_checkpoint(train_dir: Path, step: int, whole: bool = True) -> Path:
-    """A checkpoint folder in LeRobot 0.6's layout, with real safetensors files; ``whole=False``:
-    killed while it wrote the optimizer's state (the step and the RNG state are written first)."""
-    import numpy as np
-    from safetensors.numpy import save_file
-
-    folder = train_dir / "checkpoints" / f"{step:06d}"
-    model, state = folder / "pretrained_model", folder / "training_state"
-    model.mkdir(parents=True)
-    state.mkdir()
-    (model / "train_config.json").write_text(json.dumps({"scheduler": {"type": "diffuser"}}))
-    save_file({"weight": np.zeros(64, np.float32)}, str(model / "model.safetensors"))
-    (state / "training_step.json").write_text(json.dumps({"step": step}))
-    save_file({"torch": np.zeros(16, np.uint8)}, str(state / "rng_state.safetensors"))
-    save_file({"exp_avg": np.zeros(64, np.float32)}, str(state / "optimizer_state.safetensors"))
-    if not whole:
-        optimizer = (state / "optimizer_state.safetensors").read_bytes()
-        (state / "optimizer_state.safetensors").write_bytes(optimizer[: len(optimizer) // 2])
-        return folder
-    (state / "optimizer_param_groups.json").write_text("[]")
-    (state / "scheduler_state.json").write_text("{}")
-    return folder
 
 
 def point_last_at(train_dir: Path, folder: Path) -> None:
@@ -87,3 +65,10 @@ def test_pruning_keeps_the_last_checkpoint_and_points_last_at_it(tmp_path):
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["002000", "last"]
     assert resumable_checkpoint(tmp_path) == TrainingCheckpoint(second.resolve(), 2000)
     assert not list((tmp_path / "checkpoints").glob(".*"))  # the staged link was renamed into place
+
+
+def test_a_run_is_finished_at_the_checkpoint_of_its_last_step_only(tmp_path):
+    write_checkpoint(tmp_path / "killed", 2000)
+    assert not resumable_checkpoint(tmp_path / "killed").finished
+    write_checkpoint(tmp_path / "done", 3000)
+    assert resumable_checkpoint(tmp_path / "done").finished

@@ -247,11 +247,17 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     if args.lr is not None and not args.lr > 0:
         parser.error(f"--lr must be > 0, got {args.lr}")
     args.train_dir = args.output / "train"
-    checkpoint = args.train_dir / "checkpoints" / "last" / "pretrained_model"
     if args.reuse_training and (args.overwrite_training or args.resume_training):
         parser.error("--reuse-training excludes --overwrite-training and --resume-training")
-    if args.reuse_training and not (checkpoint / "model.safetensors").is_file():
-        parser.error(f"--reuse-training needs a finished training run: {checkpoint} has no model.safetensors")
+    if args.reuse_training:
+        from lerobot_kadp.experiments.training_checkpoints import PRETRAINED_MODEL_DIR, resumable_checkpoint
+
+        saved = resumable_checkpoint(args.train_dir)
+        if saved is None or not (saved.folder / PRETRAINED_MODEL_DIR / "model.safetensors").is_file():
+            parser.error(f"--reuse-training needs a finished training run: {args.train_dir} has no checkpoint")
+        if not saved.finished:
+            parser.error(f"--reuse-training needs a finished training run: {args.train_dir} stopped at step "
+                         f"{saved.step}; --resume-training continues it")
     if args.train_dir.exists() and not (args.overwrite_training or args.reuse_training or args.resume_training):
         parser.error(f"{args.train_dir} exists; pass --resume-training, --overwrite-training, --reuse-training or "
                      "another --output")

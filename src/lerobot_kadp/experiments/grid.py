@@ -51,6 +51,7 @@ from lerobot_kadp.experiments.recipes import (
     VARIANTS,
     variant_slug,
 )
+from lerobot_kadp.experiments.training_checkpoints import resumable_checkpoint
 
 RETRAIN_FLAGS = ("--reuse-training", "--resume-training", "--overwrite-training")
 """The cell command's flags that only say whether to train again; the run is the same either way."""
@@ -96,9 +97,10 @@ def project_commit() -> str | None:
     return done.stdout.strip() or None if done.returncode == 0 else None
 
 
-def trained_checkpoint(output: Path, cell: Cell) -> Path:
-    """Where a cell's training run leaves its last checkpoint."""
-    return output / cell.task / cell.name / "train" / "checkpoints" / "last" / "pretrained_model"
+def training_finished(output: Path, cell: Cell) -> bool:
+    """Whether the cell's folder holds a training run that reached its last step."""
+    checkpoint = resumable_checkpoint(output / cell.task / cell.name / "train")
+    return checkpoint is not None and checkpoint.finished
 
 
 def data_folder(output: Path, cell: Cell) -> Path:
@@ -113,13 +115,13 @@ def quickstart_command(
     """The kadp-quickstart command line of one cell (``overrides``: recipe fields, e.g. steps).
 
     ``reuse_training``: evaluate the cell's finished training run again rather than train anew
-    (an evaluation that was interrupted); a cell without a finished run trains as usual.
+    (an evaluation that was interrupted); a cell without a finished run trains (or resumes) as usual.
     Otherwise a training run the cell's earlier launch left in its folder is continued from its
     last checkpoint when it was launched with the same lerobot-train command, else replaced.
     """
     flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes",
              "batch_size": "--batch-size"}
-    reuse = reuse_training and (trained_checkpoint(output, cell) / "model.safetensors").is_file()
+    reuse = reuse_training and training_finished(output, cell)
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
         "--data", str(data_folder(output, cell)), "--output", str(output / cell.task / cell.name),

@@ -42,6 +42,14 @@ class TrainingCheckpoint:
         """The ``train_config.json`` that ``lerobot-train --config_path=... --resume=true`` reads."""
         return self.folder / PRETRAINED_MODEL_DIR / TRAIN_CONFIG_FILE
 
+    @property
+    def finished(self) -> bool:
+        """Whether the run had reached its last step here (its config's ``steps``) when it saved it."""
+        try:
+            return self.step >= int(json.loads(self.train_config.read_text())["steps"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+
 
 def _saved_step(folder: Path) -> int | None:
     """The step a checkpoint folder saved, or None when its training state is missing or unreadable."""
