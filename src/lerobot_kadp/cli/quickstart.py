@@ -433,6 +433,8 @@ def _evaluate(args, eval_flags: list[str]) -> dict:
     """lerobot-eval of the last checkpoint on the evaluation seeds; returns its eval_info.json."""
     import shutil
 
+    from lerobot_kadp.experiments.training_checkpoints import last_policy_folder
+
     print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
     eval_dir = args.output / "eval"
     if eval_dir.exists():
@@ -442,7 +444,7 @@ def _evaluate(args, eval_flags: list[str]) -> dict:
     _run(
         [
             str(Path(sys.executable).parent / "lerobot-eval"),
-            f"--policy.path={args.train_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+            f"--policy.path={last_policy_folder(args.train_dir)}",
             *eval_flags, f"--env.episode_log={episode_log}", f"--eval.n_episodes={args.eval_episodes}",
             f"--seed={EVAL_SEED}", "--policy.device=cpu", f"--output_dir={eval_dir}",
         ],

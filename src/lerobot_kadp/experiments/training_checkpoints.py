@@ -51,6 +51,11 @@ class TrainingCheckpoint:
             return False
 
 
+def last_policy_folder(train_dir: Path) -> Path:
+    """``<train_dir>/checkpoints/last/pretrained_model``: the policy ``lerobot-eval --policy.path`` reads."""
+    return train_dir / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK / PRETRAINED_MODEL_DIR
+
+
 def _saved_step(folder: Path) -> int | None:
     """The step a checkpoint folder saved, or None when its training state is missing or unreadable."""
     try:
