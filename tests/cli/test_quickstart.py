@@ -93,6 +93,45 @@ def test_a_killed_training_resumes_from_its_last_checkpoint_and_keeps_only_the_l
     assert sorted(p.name for p in (out / "train" / "checkpoints").iterdir()) == [f"{steps:06d}", "last"]
 
 
+@pytest.mark.e2e
+@pytest.mark.timeout(1800)  # three CLI start-ups, each minutes long on a busy 2-core machine
+def test_a_killed_evaluation_continues_after_its_last_finished_episode(tmp_path):
+    out, episodes = tmp_path / "qs", 2
+    # Joint actions: an untrained policy's nodes would cost the IK its every iteration, each step.
+    args = ("--episodes", "1", "--num-points", "64", "--steps", "2", "--batch-size", "2",
+            "--policy-arg=--policy.action_space=joint", "--eval-episodes", str(episodes), "--output", str(out),
+            "--resume-training")
+    episode_log = out / "eval_episodes.jsonl"
+    with (tmp_path / "killed.log").open("w") as log:
+        first = subprocess.Popen([script("kadp-quickstart"), *args], stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        deadline = time.monotonic() + 1200
+        while not (episode_log.is_file() and '"seed": 1000' in episode_log.read_text()):
+            assert first.poll() is None and time.monotonic() < deadline, (tmp_path / "killed.log").read_text()[-3000:]
+            time.sleep(0.05)
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)  # lerobot-eval and its envs too
+        first.wait()
+    finished = len(episode_log.read_text().splitlines())
+    assert 1 <= finished < episodes and not (out / "result.json").exists()
+
+    done = run(script("kadp-quickstart"), *args, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert f"continuing the evaluation after its {finished} finished episodes of {episodes}" in done.stdout
+    assert "resuming the training" not in done.stdout  # the finished training is only evaluated
+    result = json.loads((out / "result.json").read_text())
+    assert result["eval_launch_first_seeds"] == [1000, 1000 + finished]
+    assert len(result["episode_successes"]) == episodes and result["contacts"]["episodes"] == episodes
+    logged = [json.loads(line) for line in episode_log.read_text().splitlines()]
+    assert sorted(r["seed"] for r in logged if r["seed"] is not None) == list(range(1000, 1000 + episodes))
+    assert result["episode_successes"] == [r["success"] for r in sorted(logged, key=lambda r: r["seed"])]
+    assert f"--seed={1000 + finished}" in (out / "eval.log").read_text()  # one log, both launches
+    info = json.loads((out / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == episodes
+    assert json.loads((out / "eval_progress.json").read_text())["finished"]  # a rerun evaluates anew
+
+
 def test_quickstart_refuses_bad_flags_before_any_work(tmp_path):
     bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--policy-arg=--steps=3")
     assert bad.returncode == 2 and "--policy.NAME=VALUE" in bad.stderr

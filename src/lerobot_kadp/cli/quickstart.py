@@ -8,7 +8,8 @@
    ``--checkpoint-every`` steps (:data:`CHECKPOINT_EVERY_STEPS`), so that
    ``--resume-training`` continues a killed run from its last one (a finished run keeps
    only its last checkpoint);
-3. evaluates the last checkpoint with the real ``lerobot-eval`` and prints the success
+3. evaluates the last checkpoint with the real ``lerobot-eval`` (``--resume-training``
+   continues a killed evaluation after its last finished episode) and prints the success
    rate, the path of an evaluation video, the policy's per-chunk IK error and inference
    time, and the time taken.
 
@@ -210,7 +211,8 @@ def _parser() -> argparse.ArgumentParser:
                              "other settings)")
     parser.add_argument("--resume-training", action="store_true",
                         help="continue an earlier training run in --output from its last checkpoint (one that "
-                             "finished is only evaluated); refused when that run was launched with other settings")
+                             "finished is only evaluated), and its evaluation after its last finished episode; "
+                             "refused when that run was launched with other settings")
     parser.add_argument("--reuse-training", action="store_true",
                         help="evaluate the last checkpoint of an earlier training run in --output instead of training "
                              "again (e.g. after an interrupted evaluation)")
@@ -430,30 +432,62 @@ def _train(args, command: list[str]) -> int | None:
 
 
 def _evaluate(args, eval_flags: list[str]) -> dict:
-    """lerobot-eval of the last checkpoint on the evaluation seeds; returns its eval_info.json."""
+    """lerobot-eval of the last checkpoint on the evaluation seeds; returns the evaluation's eval_info.json.
+
+    With ``--resume-training``, an evaluation of the same weights that a kill interrupted
+    continues after its last finished episode (:mod:`lerobot_kadp.experiments.evaluation_progress`);
+    otherwise, or once an evaluation has finished, it starts again from the first seed.
+    """
     import shutil
 
+    from lerobot_kadp.data.safe_files import replace_atomically
+    from lerobot_kadp.experiments import evaluation_progress as progress
     from lerobot_kadp.experiments.training_checkpoints import last_policy_folder
 
-    print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
-    eval_dir = args.output / "eval"
-    if eval_dir.exists():
-        shutil.rmtree(eval_dir)  # an earlier evaluation's videos would mix with this one's
-    episode_log = args.output / "eval_episodes.jsonl"
-    episode_log.unlink(missing_ok=True)
-    _run(
-        [
-            str(Path(sys.executable).parent / "lerobot-eval"),
-            f"--policy.path={last_policy_folder(args.train_dir)}",
-            *eval_flags, f"--env.episode_log={episode_log}", f"--eval.n_episodes={args.eval_episodes}",
-            f"--seed={EVAL_SEED}", "--policy.device=cpu", f"--output_dir={eval_dir}",
-        ],
-        args.output / "eval.log",
-    )
-    return json.loads((eval_dir / "eval_info.json").read_text())
+    policy = last_policy_folder(args.train_dir)
+    plan = progress.EvaluationPlan.of(policy, eval_flags, EVAL_SEED, args.eval_episodes)
+    eval_dir, episode_log = args.output / "eval", args.output / "eval_episodes.jsonl"
+    resuming = args.resume_training and progress.interrupted_plan(args.output) == plan
+    if resuming:
+        earlier = progress.logged_episodes(episode_log)
+        done = progress.finished_prefix(plan, earlier)
+        print(f"[3/3] continuing the evaluation after its {done} finished episodes of {args.eval_episodes}", flush=True)
+    else:
+        print(f"[3/3] evaluating on {args.eval_episodes} episodes", flush=True)
+        if eval_dir.exists():
+            shutil.rmtree(eval_dir)  # an earlier evaluation's videos would mix with this one's
+        episode_log.unlink(missing_ok=True)
+        progress.write_progress(args.output, plan, finished=False)
+        earlier, done = {}, 0
+    first_seed = EVAL_SEED + done
+    launch_dir = eval_dir / f"from_seed_{first_seed}" if done else eval_dir
+    whole_info = launch_dir / progress.EVAL_INFO_FILE
+    if done < args.eval_episodes:
+        if done and launch_dir.exists():
+            shutil.rmtree(launch_dir)  # a continuation that was killed too
+        _run(
+            [
+                str(Path(sys.executable).parent / "lerobot-eval"), f"--policy.path={policy}",
+                *eval_flags, f"--env.episode_log={episode_log}", f"--eval.n_episodes={args.eval_episodes - done}",
+                f"--seed={first_seed}", "--policy.device=cpu", f"--output_dir={launch_dir}",
+            ],
+            args.output / "eval.log", append=resuming,
+        )
+        info = progress.combined_eval_info(plan, earlier, json.loads(whole_info.read_text()), first_seed)
+    elif (eval_dir / progress.EVAL_INFO_FILE).is_file():  # the first launch ended, killed before the run did
+        info = progress.combined_eval_info(plan, {}, json.loads((eval_dir / progress.EVAL_INFO_FILE).read_text()),
+                                           EVAL_SEED)
+    else:
+        info = progress.combined_eval_info(plan, earlier, None, EVAL_SEED + args.eval_episodes)
+    if done:  # one eval_info.json for the whole evaluation, where strips and reports read it
+        text = json.dumps(info, indent=2)
+        replace_atomically(eval_dir / progress.EVAL_INFO_FILE, lambda temporary: temporary.write_text(text))
+    progress.write_progress(args.output, plan, finished=True)
+    return info
 
 
 def main(argv: list[str] | None = None) -> int:
+    from lerobot_kadp.experiments.evaluation_progress import rendered_episodes
     from lerobot_kadp.experiments.recipes import env_task
 
     parser = _parser()
@@ -471,8 +505,7 @@ def main(argv: list[str] | None = None) -> int:
     resumed_from_step = _train(args, train_command)
     # The placement protocols evaluate on the paper's 25-position grid (episode seed i: position i mod 25).
     info = _evaluate(args, [*env_flags, "--env.placement=eval25"] if args.recipe.placement else env_flags)
-    eval_dir = args.output / "eval"
-    videos = sorted(eval_dir.rglob("*.mp4"))
+    videos = sorted(rendered_episodes(info).items())
     result = {
         "task": args.task,
         "policy_type": args.policy_type,
@@ -489,9 +522,10 @@ def main(argv: list[str] | None = None) -> int:
         "eval_episodes": args.eval_episodes,
         "eval_seeds": [EVAL_SEED, EVAL_SEED + args.eval_episodes - 1],
         "episode_successes": _episode_successes(info),
+        "eval_launch_first_seeds": info["launch_first_seeds"],
         "training_samples_per_s": _logged_samples_per_second(args.output / "train.log"),
         "data_loading_share_of_update": _logged_data_loading_share(args.output / "train.log"),
-        "video": str(videos[0]) if videos else None,
+        "video": str(videos[0][1]) if videos else None,
         "chunk_metrics": _logged_chunk_metrics(args.output / "eval.log"),
         "contacts": contact_summary(args.output / "eval_episodes.jsonl", range(EVAL_SEED, EVAL_SEED + args.eval_episodes)),
         "minutes": round((time.perf_counter() - started) / 60, 1),

@@ -19,6 +19,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from lerobot_kadp.data.safe_files import replace_atomically
+from lerobot_kadp.experiments.evaluation_progress import rendered_episodes
 
 STRIP_FRAME_WIDTH = 128
 STRIP_COLOURS = 96
@@ -45,7 +46,7 @@ def strip(run: Path, output: Path, count: int = 6) -> Path:
     """Write the success / failure strip of ``run`` (a kadp-quickstart output folder) to ``output``."""
     info = json.loads((run / "eval" / "eval_info.json").read_text())
     successes = info["per_task"][0]["metrics"]["successes"]
-    videos = {int(Path(p).stem.rsplit("_", 1)[1]): Path(p) for p in info["overall"]["video_paths"]}
+    videos = rendered_episodes(info)
     rendered = sorted(videos)
     success = next((videos[i] for i in rendered if successes[i]), None)
     failure = next((videos[i] for i in rendered if not successes[i]), None)
