@@ -81,6 +81,7 @@ def test_the_launches_make_one_eval_info_in_seed_order(tmp_path):
         combined_eval_info(plan, {1000: {"success": True}}, last_launch, 1001)
     logged_only = combined_eval_info(plan, {seed: {"success": seed % 2 == 0} for seed in plan.seeds}, None, 1005)
     assert logged_only["overall"]["pc_success"] == pytest.approx(60.0) and rendered_episodes(logged_only) == {}
+    assert logged_only["launch_first_seeds"] == [1000]  # no launch ran after the one that logged them all
 
 
 def test_lerobot_evals_own_video_names_give_the_episode(tmp_path):

@@ -121,7 +121,8 @@ def combined_eval_info(plan: EvaluationPlan, earlier: dict[int, dict], last_laun
     ``earlier``: the logged episodes of the seeds before ``last_launch_first_seed``;
     ``last_launch``: the eval_info.json of the launch that ran the rest (None when the log
     already held every episode). Successes are in seed order; ``video_paths`` are the last
-    launch's, with ``video_episodes`` giving the index (from the plan's first seed) of each.
+    launch's, with ``video_episodes`` giving the index (from the plan's first seed) of each;
+    ``launch_first_seeds``: the first seed of the first launch and, where it is another, of the last.
     """
     successes = [bool(earlier[seed]["success"]) for seed in range(plan.first_seed, last_launch_first_seed)]
     videos: list[str] = []
@@ -134,6 +135,7 @@ def combined_eval_info(plan: EvaluationPlan, earlier: dict[int, dict], last_laun
     if len(successes) != plan.episodes:
         raise RuntimeError(f"the evaluation's launches scored {len(successes)} episodes, not {plan.episodes}")
     offset = last_launch_first_seed - plan.first_seed
+    launch_first_seeds = [plan.first_seed] + ([last_launch_first_seed] if last_launch is not None and offset else [])
     return {
         "per_task": [{"task": task, "metrics": {"successes": successes}}],
         "overall": {
@@ -142,7 +144,7 @@ def combined_eval_info(plan: EvaluationPlan, earlier: dict[int, dict], last_laun
             "video_paths": videos,
             "video_episodes": [offset + rendered_episode_index(Path(path)) for path in videos],
         },
-        "launch_first_seeds": sorted({plan.first_seed, last_launch_first_seed}),
+        "launch_first_seeds": launch_first_seeds,
     }
 
 
