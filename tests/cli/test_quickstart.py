@@ -139,6 +139,8 @@ def test_quickstart_refuses_bad_flags_before_any_work(tmp_path):
     assert bad.returncode == 2 and "--lr" in bad.stderr
     bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--task", "NoSuchTask-v0")
     assert bad.returncode == 2 and "unknown task 'NoSuchTask-v0'" in bad.stderr
+    bad = run_entry_point("kadp-quickstart", "--output", str(tmp_path / "bad"), "--action-noise", "-0.1")
+    assert bad.returncode == 2 and "--action-noise must be a finite standard deviation >= 0" in bad.stderr
     assert not (tmp_path / "bad").exists()
 
 

@@ -97,6 +97,58 @@ def test_a_recording_of_an_older_expert_is_not_topped_up(tmp_path):
     assert json.loads((root / "kadp_collect.json").read_text())["kept"] == 1
 
 
+
+def test_a_noisy_recording_keeps_the_experts_actions_and_is_not_mixed_with_a_clean_one(tmp_path):
+    """Noise moves the recorded states off the clean run's while the labels stay the plan's."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_kadp.data.recording import RecordingError, record
+
+    small = {"pointcloud_resolution": (16, 16), "pointcloud_cameras": ("front",)}
+    columns = {}
+    for name, noise in (("clean", 0.0), ("noisy", 0.03)):
+        root = tmp_path / name
+        summary = record("PickCube-v0", 1, root, f"local/test_{name}", num_points=64, progress=False,
+                         env_kwargs=small, action_noise=noise)
+        assert summary["episodes_kept"] == 1 and summary["attempts"] == 1  # the same seed 0 both times
+        assert json.loads((root / "kadp_collect.json").read_text())["settings"]["action_noise"] == noise
+        data = LeRobotDataset(f"local/test_{name}", root=root).hf_dataset.data
+        columns[name] = {key: np.array(data.column(key).to_pylist()) for key in ("observation.state", "action")}
+    steps = min(len(columns["clean"]["action"]), len(columns["noisy"]["action"]))
+    clean_actions, noisy_actions = columns["clean"]["action"][:steps], columns["noisy"]["action"][:steps]
+    clean_states, noisy_states = (columns[name]["observation.state"][:steps, :7] for name in ("clean", "noisy"))
+    # The expert's plan is made at reset, so its recorded targets are the same; the arm's states are not.
+    np.testing.assert_allclose(noisy_actions, clean_actions, atol=1e-6)
+    assert 0.01 < np.median(np.abs(noisy_states - clean_states).max(axis=1)) < 0.2
+    with pytest.raises(RecordingError, match="action_noise"):
+        record("PickCube-v0", 2, tmp_path / "noisy", "local/test_noisy", num_points=64, progress=False,
+               resume=True, env_kwargs=small)
+    with pytest.raises(RecordingError, match="--action-noise must be a finite standard deviation"):
+        record("PickCube-v0", 1, tmp_path / "never", "local/test_never", num_points=64, progress=False,
+               action_noise=-0.1)
+    assert not (tmp_path / "never").exists()
+
+
+def test_action_noise_is_correlated_seeded_inside_the_limits_and_spares_the_gripper():
+    from gym_kadp.experts.base import ACTION_NOISE_CORRELATION, ActionNoise
+
+    lower, upper = -np.ones(7), np.ones(7)
+    action = np.array([0.0] * 6 + [0.99, 1.0])
+    def draws(seed: int, steps: int) -> np.ndarray:
+        noise = ActionNoise(0.05, lower, upper, seed=seed)
+        return np.array([noise(action) for _ in range(steps)])
+
+    noised = draws(3, 4000)
+    np.testing.assert_array_equal(draws(3, 10), noised[:10])  # the same seed, the same noise
+    assert np.all(noised[:, 7] == 1.0) and np.all(noised[:, :7] <= 1.0) and np.all(noised[:, :7] >= -1.0)
+    offsets = noised[:, :6]
+    assert 0.04 < offsets.std() < 0.06
+    lag_one = np.mean([np.corrcoef(offsets[:-1, j], offsets[1:, j])[0, 1] for j in range(6)])
+    assert abs(lag_one - ACTION_NOISE_CORRELATION) < 0.05
+    assert not np.array_equal(draws(4, 10), noised[:10])
+    with pytest.raises(ValueError, match="finite standard deviation"):
+        ActionNoise(float("nan"), lower, upper, seed=0)
+
 @pytest.mark.e2e
 def test_collect_never_overwrites_and_resumes(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

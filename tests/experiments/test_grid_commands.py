@@ -20,6 +20,8 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
     assert command[command.index("--data") + 1] == str(data_folder(tmp_path, act))
     assert "--policy-arg=--policy.type=act" in command and command[command.index("--steps") + 1] == "10"
     assert "--cameras" not in quickstart_command(tmp_path, cloud, {})
+    noisy = quickstart_command(tmp_path, act, {"action_noise": 0.03})
+    assert noisy[noisy.index("--action-noise") + 1] == "0.03"
     # A cell run again continues the training its killed launch left (same command), else replaces it.
     assert {"--resume-training", "--overwrite-training"} <= set(command) and "--reuse-training" not in command
 

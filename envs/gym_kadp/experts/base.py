@@ -13,6 +13,15 @@ from gym_kadp.experts.planner import ArmPlanner
 GRIPPER_OPEN_COMMAND = 0.0
 GRIPPER_CLOSE_COMMAND = 1.0
 
+ACTION_NOISE_CORRELATION = 0.8
+"""Step-to-step correlation of the noise :func:`run_episode` injects into the executed
+actions (an AR(1) process; 0.8 at 10 Hz decays over about half a second), so that the arm
+wanders off the plan for several steps, as a policy's drift does, instead of jittering."""
+
+_ACTION_NOISE_STREAM = 0x0A57
+"""Mixed with the episode's seed into the noise generator's seed: the same episode seed
+gives the same noise, independent of the scene's randomisation."""
+
 
 class ScriptedExpert:
     """Plans a whole episode from the task's true initial state, then replays it.
@@ -77,12 +86,39 @@ class EpisodeRecord:
     infos: list[dict]
 
 
+class ActionNoise:
+    """Temporally correlated Gaussian noise on the arm joints of an action (gripper untouched).
+
+    Each joint's noise is an AR(1) process with stationary standard deviation ``std`` (rad)
+    and step correlation :data:`ACTION_NOISE_CORRELATION`; the noised targets are clipped to
+    the joint limits ``lower`` / ``upper``. Seeded by the episode's seed (same seed, same noise).
+    """
+
+    def __init__(self, std: float, lower: np.ndarray, upper: np.ndarray, seed: int) -> None:
+        if not (np.isfinite(std) and std >= 0.0):
+            raise ValueError(f"action noise must be a finite standard deviation >= 0 (rad), got {std}")
+        self.std = float(std)
+        self.lower, self.upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+        self._rng = np.random.default_rng([_ACTION_NOISE_STREAM, int(seed)])
+        self._state = self._rng.normal(0.0, self.std, len(self.lower))
+
+    def __call__(self, action: np.ndarray) -> np.ndarray:
+        """``action`` with the current noise added to its arm joints; advances the process."""
+        joints = len(self.lower)
+        noised = np.array(action, dtype=np.float64)
+        noised[:joints] = np.clip(noised[:joints] + self._state, self.lower, self.upper)
+        rho = ACTION_NOISE_CORRELATION
+        self._state = rho * self._state + np.sqrt(1.0 - rho**2) * self._rng.normal(0.0, self.std, joints)
+        return noised
+
+
 def run_episode(
     env,
     expert: ScriptedExpert,
     seed: int,
     on_step: Callable[[dict, np.ndarray], None] | None = None,
     finish_plan: bool = False,
+    action_noise: float = 0.0,
 ) -> EpisodeRecord:
     """Run one episode to success or the step limit; observations precede their actions.
 
@@ -90,9 +126,18 @@ def run_episode(
     (or the step limit): recorded demonstrations then show what follows success (the
     cube lifted well clear of the threshold, the hand retracting), instead of teaching a
     policy to stop right at the edge of the success criterion.
+
+    ``action_noise`` > 0 (rad) executes each action with :class:`ActionNoise` on its arm
+    joints while the record keeps the expert's own action (noise injection in the manner
+    of DART): the observations then show states off the plan, each labelled with the
+    plan's next targets, which lead back to it. ``on_step`` sees the expert's action.
     """
     observation, info = env.reset(seed=seed)
     expert.reset(env)
+    noise = None
+    if action_noise > 0.0:
+        controller = env.unwrapped.controller
+        noise = ActionNoise(action_noise, controller.lower, controller.upper, seed)
     observations, actions, infos = [], [], []
     success = False
     while True:
@@ -101,7 +146,7 @@ def run_episode(
         actions.append(action)
         if on_step is not None:
             on_step(observation, action)
-        observation, _, terminated, truncated, info = env.step(action)
+        observation, _, terminated, truncated, info = env.step(action if noise is None else noise(action))
         infos.append(info)
         success = success or bool(info["is_success"])
         if truncated or (terminated and not finish_plan) or (success and expert.remaining_steps == 0):

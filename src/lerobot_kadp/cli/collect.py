@@ -39,6 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--placement", choices=["demo5", "demo13", "eval25"], default=None,
                         help="PickCube only: the paper's cube placements (episode i at position i)")
     parser.add_argument("--seed-start", type=int, default=0)
+    parser.add_argument("--action-noise", type=float, default=0.0, metavar="RAD",
+                        help="standard deviation of correlated noise added to the arm targets the expert executes; "
+                             "the dataset keeps the expert's own actions, so it shows the way back to the plan from "
+                             "states off it (default 0: clean demonstrations)")
     parser.add_argument("--resume", action="store_true", help="continue an existing kadp-collect dataset")
     parser.add_argument("--max-attempts", type=int, default=None)
     parser.add_argument("--push-to-hub", action="store_true", help="upload the dataset to the Hub at the end")
@@ -55,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
             num_points=args.num_points, cameras=tuple(c for c in args.cameras.split(",") if c),
             image_size=args.image_size or DEFAULT_IMAGE_SIZE, video=args.image_format == "video", placement=args.placement,
             seed_start=args.seed_start, resume=args.resume, max_attempts=args.max_attempts,
-            progress=not args.no_progress,
+            progress=not args.no_progress, action_noise=args.action_noise,
         )
     except RecordingError as error:
         print(f"kadp-collect: error: {error}", file=sys.stderr)

@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--batch-size", type=int, help="override every recipe's training batch")
     run.add_argument("--episodes", type=int, help="override every recipe's demonstrations")
     run.add_argument("--eval-episodes", type=int, help="override every recipe's evaluation episodes")
+    run.add_argument("--action-noise", type=float, metavar="RAD",
+                     help="record the grid's demonstrations with noise on the expert's executed arm targets "
+                          "(kadp-collect --action-noise)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--reuse-training", action="store_true",
                      help="an unfinished cell whose training run finished is evaluated again, not retrained")
@@ -77,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         cells = grid(args.tasks, args.variants, args.seeds)
     except ValueError as error:
         parser.error(str(error))
-    overrides = {name: getattr(args, name) for name in ("steps", "batch_size", "episodes", "eval_episodes") if getattr(args, name)}
+    overrides = {name: getattr(args, name) for name in ("steps", "batch_size", "episodes", "eval_episodes", "action_noise")
+                 if getattr(args, name)}
     signal.signal(signal.SIGTERM, _interrupt)  # so that the running cell's processes are stopped too
     try:
         elsewhere = run_grid(args.output, cells, overrides, progress=not args.no_progress,

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -179,6 +180,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--task", default="PickCube-v0", help="a gym_kadp task or a recipe name (see --help's text)")
     parser.add_argument("--episodes", type=int, default=None, help="expert demonstrations (default: the task's recipe)")
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: the recipe's)")
+    parser.add_argument("--action-noise", type=float, default=0.0, metavar="RAD",
+                        help="record the demonstrations with correlated noise of this standard deviation on the arm "
+                             "targets the expert executes, its own actions kept as labels (as kadp-collect "
+                             "--action-noise; default 0)")
     parser.add_argument("--object-point-share", type=float, default=None,
                         help="share of each cloud on the manipulated objects (default: the recipe's, else the task's)")
     parser.add_argument("--cameras", default="",
@@ -248,6 +253,8 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
         parser.error(f"--checkpoint-every must be a number of steps >= 1, got {args.checkpoint_every}")
     if args.lr is not None and not args.lr > 0:
         parser.error(f"--lr must be > 0, got {args.lr}")
+    if not (math.isfinite(args.action_noise) and args.action_noise >= 0):
+        parser.error(f"--action-noise must be a finite standard deviation >= 0 (rad), got {args.action_noise}")
     args.train_dir = args.output / "train"
     if args.reuse_training and (args.overwrite_training or args.resume_training):
         parser.error("--reuse-training excludes --overwrite-training and --resume-training")
@@ -296,7 +303,7 @@ def _record_demonstrations(args, task: str) -> None:
     summary = record(
         task=task, episodes=args.episodes, root=dataset_root, repo_id=repo_id, num_points=args.num_points,
         cameras=args.cameras, resume=dataset_root.exists(), placement=args.recipe.placement, env_kwargs=share_kwargs,
-        on_writer_busy=_say_waiting,
+        on_writer_busy=_say_waiting, action_noise=args.action_noise,
     )
     print("  " + json.dumps(summary), flush=True)
 
@@ -513,6 +520,7 @@ def main(argv: list[str] | None = None) -> int:
         "cameras": list(args.cameras),
         "learning_rate": args.lr,
         "episodes": args.episodes,
+        "action_noise": args.action_noise,
         "steps": args.steps,
         "batch_size": args.batch_size,
         "num_points": args.num_points,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
@@ -73,6 +74,9 @@ class RecordingSettings:
     with the new one's (recordings from before the field existed are revision 1)."""
     image_size: int = 256
     """Side of the square camera frames (recordings from before the field existed: 256)."""
+    action_noise: float = 0.0
+    """Standard deviation (rad) of the noise injected into the expert's executed arm targets
+    (see ``gym_kadp.experts.base.run_episode``); 0 for clean demonstrations."""
 
     @property
     def cameras(self) -> tuple[str, ...]:
@@ -306,12 +310,12 @@ def make_recording_env(task: str, num_points: int, cameras: tuple[str, ...], ima
 
 def recording_settings(env: gym.Env, task: str, num_points: int, cameras: tuple[str, ...], image_size: int,
                        video: bool, placement: str | None, seed_start: int,
-                       expert: ScriptedExpert) -> RecordingSettings:
+                       expert: ScriptedExpert, action_noise: float = 0.0) -> RecordingSettings:
     """The settings of a recording of ``env`` (made by :func:`make_recording_env`) by ``expert``."""
     return RecordingSettings(
         task, num_points, bool(cameras) and video, ",".join(cameras), placement, seed_start,
         float(getattr(env.unwrapped, "object_point_share", 0.0)), expert.revision,
-        image_size if cameras else RecordingSettings.image_size,
+        image_size if cameras else RecordingSettings.image_size, float(action_noise),
     )
 
 
@@ -332,13 +336,17 @@ def record(
     progress: bool = True,
     expert: ScriptedExpert | None = None,
     on_writer_busy: Callable[[WriterBusyError], object] | None = None,
+    action_noise: float = 0.0,
 ) -> dict:
     """Record until ``episodes`` successful episodes exist; returns the summary figures.
 
     ``num_points`` 0 records no point cloud; ``cameras`` are the task's cameras whose RGB
     frames are recorded (``image_size`` pixels square), as video when ``video`` else as
     image files. ``expert`` replaces the task's registered scripted expert (e.g. one built
-    with other settings, for an ablation of the demonstrations).
+    with other settings, for an ablation of the demonstrations). ``action_noise`` (rad, >= 0)
+    executes the expert's arm targets with correlated noise while the dataset keeps the
+    expert's own actions, so that the demonstrations cover states off the plan, each labelled
+    with the way back to it; a recording keeps one noise level throughout.
 
     One process at a time records into ``root``: the dataset's lock file ``<root>.lock``
     is held throughout; each kept episode is written with its progress in one atomic step.
@@ -361,6 +369,8 @@ def record(
         raise RecordingError(f"--episodes must be >= 1, got {episodes}")
     if num_points < 0 or image_size < 1:
         raise RecordingError(f"--num-points must be >= 0 and --image-size >= 1, got {num_points} and {image_size}")
+    if not (math.isfinite(action_noise) and action_noise >= 0.0):
+        raise RecordingError(f"--action-noise must be a finite standard deviation >= 0 (rad), got {action_noise}")
     cameras = tuple(cameras)
     if not num_points and not cameras:
         raise RecordingError("nothing to observe: record a point cloud (--num-points > 0) or cameras (--cameras)")
@@ -372,7 +382,7 @@ def record(
             env = make_recording_env(task, num_points, cameras, image_size, placement, env_kwargs)
             try:
                 settings = recording_settings(env, task, num_points, cameras, image_size, video, placement,
-                                              seed_start, expert)
+                                              seed_start, expert, action_noise)
                 recording = open_dataset(repo_id, root, settings, resume, recorded_arm(env, task))
                 return _record_episodes(env, expert, recording, episodes, max_attempts, progress)
             finally:
@@ -395,7 +405,7 @@ def _record_episodes(env, expert: ScriptedExpert, recording: Recording, episodes
     try:
         while recording.progress.kept < episodes and session_attempts < limit:
             seed = recording.progress.next_seed
-            record_ = run_episode(env, expert, seed=seed, finish_plan=True)
+            record_ = run_episode(env, expert, seed=seed, finish_plan=True, action_noise=settings.action_noise)
             session_attempts += 1
             if record_.success:
                 frames = episode_frames(record_, env.unwrapped.task_description, settings, recording.progress.kept,

@@ -120,7 +120,7 @@ def quickstart_command(
     last checkpoint when it was launched with the same lerobot-train command, else replaced.
     """
     flags = {"steps": "--steps", "episodes": "--episodes", "eval_episodes": "--eval-episodes",
-             "batch_size": "--batch-size"}
+             "batch_size": "--batch-size", "action_noise": "--action-noise"}
     reuse = reuse_training and training_finished(output, cell)
     command = [
         str(Path(sys.executable).parent / "kadp-quickstart"), "--task", cell.task, "--seed", str(cell.seed),
