@@ -3,6 +3,7 @@
     kadp-diagnose closed-loop CHECKPOINT --task OpenDoor-v0 --seeds 1000-1009
     kadp-diagnose compare-ik-solvers CHECKPOINT --task PutCubeInCabinet-v0 --seeds 1000-1001
     kadp-diagnose demo-fit DATA_ROOT CHECKPOINT [CHECKPOINT ...] --samples 160
+    kadp-diagnose drift DATA_ROOT CHECKPOINT [CHECKPOINT ...] --seeds 0-4
     kadp-diagnose grasp-tolerance --task SO101PickCube-v0 --seeds 1000-1019 --offsets 0,0 8,0 0,5
     kadp-diagnose open-loop DATA_ROOT CHECKPOINT [CHECKPOINT ...] --episodes 0-4
     kadp-diagnose pose-space-round-trip DATA_ROOT --task PutCubeInCabinet-v0 --action-space ee
@@ -18,6 +19,7 @@ PROBES: dict[str, tuple[str, str]] = {
     "closed-loop": ("closed_loop", "where a checkpoint's grasp lands and whether it keeps hold"),
     "compare-ik-solvers": ("compare_ik_solvers", "batched warm-started IK vs mink one target at a time"),
     "demo-fit": ("demo_fit", "KADP checkpoints' training loss on the same recorded frames and noise"),
+    "drift": ("drift", "how far checkpoints' closed-loop episodes stray from the expert's path"),
     "grasp-tolerance": ("grasp_tolerance", "how far off a cube task's expert may grasp before the pick fails"),
     "open-loop": ("open_loop", "checkpoints' actions along their demonstrations, recorded vs rendered frames"),
     "pose-space-round-trip": ("pose_space_round_trip", "demonstrations replayed through DP3-EE / DP3-ERJ's IK"),
