@@ -104,16 +104,16 @@ def closed_loop_states(policy: Any, pre: Any, post: Any, env_pre: Any, env: Any,
     return np.asarray(states), success
 
 
-def recorded_states(data_root: Path, episode: int, joints: int) -> np.ndarray:
-    """The arm-joint states of one episode of a recording, read from its table (no frame decoded)."""
+def recorded_states(data_root: Path, episodes: list[int], joints: int) -> dict[int, np.ndarray]:
+    """The arm-joint states of some episodes of a recording, read from its table (no frame decoded)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.constants import OBS_STATE
 
     dataset = LeRobotDataset("local/drift", root=data_root)
-    start = int(dataset.meta.episodes[episode]["dataset_from_index"])
-    end = int(dataset.meta.episodes[episode]["dataset_to_index"])
-    column = dataset.hf_dataset.data.column(OBS_STATE).to_pylist()[start:end]
-    return np.asarray(column, dtype=np.float64)[:, :joints]
+    column = np.asarray(dataset.hf_dataset.data.column(OBS_STATE).to_pylist(), dtype=np.float64)[:, :joints]
+    bounds = dataset.meta.episodes
+    return {episode: column[int(bounds[episode]["dataset_from_index"]):int(bounds[episode]["dataset_to_index"])]
+            for episode in episodes}
 
 
 def checkpoint_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -175,8 +175,9 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         reference_env.close()
     episode_of_seed = {seed: index for index, seed in enumerate(progress["kept_seeds"])}
-    demo_distances = {seed: off_path_distances(recorded_states(args.data_root, episode_of_seed[seed], joints),
-                                               paths[seed]) for seed in seeds if seed in episode_of_seed}
+    demonstrated = [seed for seed in seeds if seed in episode_of_seed]
+    states = recorded_states(args.data_root, [episode_of_seed[seed] for seed in demonstrated], joints)
+    demo_distances = {seed: off_path_distances(states[episode_of_seed[seed]], paths[seed]) for seed in demonstrated}
     covered = max((float(d.max()) for d in demo_distances.values()), default=0.0)
     band = args.band if args.band is not None else max(covered, MIN_BAND)
     record: dict[str, Any] = {
