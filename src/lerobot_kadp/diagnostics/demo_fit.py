@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -132,14 +131,11 @@ def main(argv: list[str] | None = None) -> None:
                       "frames": count, "observation": policy.config.observation}
         print(json.dumps({"checkpoint": path, **rows[path]}), flush=True)
     if args.output is not None:
-        from lerobot_kadp.data.safe_files import write_text_atomically
-        from lerobot_kadp.experiments.grid import project_commit
+        from lerobot_kadp.diagnostics.probe_record import write_probe_record
 
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        record = {"command": " ".join(["kadp-diagnose demo-fit", *(argv if argv is not None else sys.argv[1:])]),
-                  "commit": project_commit(), "data_root": str(args.data_root), "seed": args.seed,
-                  "losses": rows, "wall_s": round(time.perf_counter() - started, 1)}
-        write_text_atomically(args.output, json.dumps(record, indent=2))
+        write_probe_record(args.output, "demo-fit", argv, {
+            "data_root": str(args.data_root), "seed": args.seed, "losses": rows,
+            "wall_s": round(time.perf_counter() - started, 1)})
 
 
 if __name__ == "__main__":

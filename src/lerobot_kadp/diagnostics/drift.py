@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -40,7 +39,13 @@ import torch
 
 from lerobot_kadp.diagnostics.checkpoint_loading import load_as_lerobot_eval
 from lerobot_kadp.diagnostics.closed_loop import parse_seeds
-from lerobot_kadp.diagnostics.open_loop import observed_keys, recording_settings
+from lerobot_kadp.diagnostics.open_loop import (
+    observed_keys,
+    recorded_cameras,
+    recording_env_config,
+    recording_settings,
+)
+from lerobot_kadp.diagnostics.probe_record import write_probe_record
 
 MIN_BAND = 0.01
 """The smallest band (rad) a clean recording gets: its episodes lie on the reference path (0)."""
@@ -152,17 +157,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.band is not None and not args.band > 0:
         parser.error(f"--band must be a distance > 0, got {args.band}")
     settings = progress["settings"]
-    task, cameras = settings["task"], tuple(name for name in settings["camera"].split(",") if name)
+    task, cameras = settings["task"], recorded_cameras(settings)
 
     import gym_kadp  # noqa: F401
     from lerobot_kadp.data.recording import make_recording_env
-    from lerobot_kadp.envs.configs import KADPEnvConfig
 
-    env_config = KADPEnvConfig(
-        task=task, obs_type="pointcloud_pixels" if cameras else "pointcloud",
-        num_points=max(int(settings["num_points"]), 1), pixel_cameras=cameras or ("overview",),
-        image_width=int(settings["image_size"]), image_height=int(settings["image_size"]),
-    )
+    env_config = recording_env_config(settings)
     try:
         loaded = {str(path): load_as_lerobot_eval(path, env_config) for path in args.checkpoints}
     except ValueError as error:
@@ -201,17 +201,10 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         env.close()
     if args.output is not None:
-        from lerobot_kadp.data.safe_files import write_text_atomically
-        from lerobot_kadp.experiments.grid import project_commit
-
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(args.output, json.dumps({
-            "command": " ".join(["kadp-diagnose drift", *(argv if argv is not None else sys.argv[1:])]),
-            "commit": project_commit(), "data_root": str(args.data_root), "task": task,
-            "action_noise": settings.get("action_noise", 0.0), **record,
-            "wall_s": round(time.perf_counter() - started, 1),
-        }, indent=2))
-
+        write_probe_record(args.output, "drift", argv, {
+            "data_root": str(args.data_root), "task": task, "action_noise": settings.get("action_noise", 0.0),
+            **record, "wall_s": round(time.perf_counter() - started, 1),
+        })
 
 if __name__ == "__main__":
     main()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -115,11 +114,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = tolerance(env, expert, seeds, offsets)
     env.close()
     if args.output is not None:
-        from lerobot_kadp.data.safe_files import write_text_atomically
-        from lerobot_kadp.experiments.grid import project_commit
+        from lerobot_kadp.diagnostics.probe_record import write_probe_record
 
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        record = {"command": " ".join(["kadp-diagnose grasp-tolerance", *(argv if argv is not None else sys.argv[1:])]),
-                  "commit": project_commit(), "task": args.task, "seeds": seeds, "env_kwargs": env_kwargs,
-                  "rows": rows, "wall_s": round(time.perf_counter() - started, 1)}
-        write_text_atomically(args.output, json.dumps(record, indent=2))
+        write_probe_record(args.output, "grasp-tolerance", argv, {
+            "task": args.task, "seeds": seeds, "env_kwargs": env_kwargs, "rows": rows,
+            "wall_s": round(time.perf_counter() - started, 1)})

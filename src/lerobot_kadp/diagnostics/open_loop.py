@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ import torch
 
 from lerobot_kadp.diagnostics.checkpoint_loading import load_as_lerobot_eval
 from lerobot_kadp.diagnostics.closed_loop import parse_seeds
+from lerobot_kadp.diagnostics.probe_record import write_probe_record
 
 SOURCES = ("recorded", "rendered")
 """Where a step's observation comes from: the dataset's stored frames and cloud, or the simulator's."""
@@ -70,6 +70,24 @@ def recording_settings(data_root: Path) -> dict[str, Any]:
         return {**progress, "kept_seeds": list(range(start, start + kept))}
     raise ValueError(f"{path} does not list its episodes' seeds (kept_seeds) and skipped some of the seeds it tried: "
                      "record it again with kadp-collect")
+
+
+def recorded_cameras(settings: dict[str, Any]) -> tuple[str, ...]:
+    """The cameras a recording with these progress-file ``settings`` holds frames of."""
+    return tuple(name for name in settings["camera"].split(",") if name)
+
+
+def recording_env_config(settings: dict[str, Any]) -> Any:
+    """The ``kadp`` env config (a LeRobot ``EnvConfig``) that observes what a recording with these
+    progress-file ``settings`` holds: its task, cloud size, cameras and frame size."""
+    from lerobot_kadp.envs.configs import KADPEnvConfig
+
+    cameras = recorded_cameras(settings)
+    return KADPEnvConfig(
+        task=settings["task"], obs_type="pointcloud_pixels" if cameras else "pointcloud",
+        num_points=max(int(settings["num_points"]), 1), pixel_cameras=cameras or ("overview",),
+        image_width=int(settings["image_size"]), image_height=int(settings["image_size"]),
+    )
 
 
 def observed_keys(policy: Any) -> tuple[str, ...]:
@@ -149,18 +167,13 @@ def main(argv: list[str] | None = None) -> None:
     if not all(0 <= episode < len(seeds) for episode in episodes):
         parser.error(f"--episodes must lie in 0-{len(seeds) - 1}: the recording holds {len(seeds)} episodes")
     settings = progress["settings"]
-    cameras = tuple(name for name in settings["camera"].split(",") if name)
+    cameras = recorded_cameras(settings)
 
     import gym_kadp  # noqa: F401
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_kadp.data.recording import make_recording_env
-    from lerobot_kadp.envs.configs import KADPEnvConfig
 
-    env_config = KADPEnvConfig(
-        task=settings["task"], obs_type="pointcloud_pixels" if cameras else "pointcloud",
-        num_points=max(int(settings["num_points"]), 1), pixel_cameras=cameras or ("overview",),
-        image_width=int(settings["image_size"]), image_height=int(settings["image_size"]),
-    )
+    env_config = recording_env_config(settings)
     try:
         loaded = {str(path): load_as_lerobot_eval(path, env_config) for path in args.checkpoints}
     except ValueError as error:
@@ -187,16 +200,10 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         env.close()
     if args.output is not None:
-        from lerobot_kadp.data.safe_files import write_text_atomically
-        from lerobot_kadp.experiments.grid import project_commit
-
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(args.output, json.dumps({
-            "command": " ".join(["kadp-diagnose open-loop", *(argv if argv is not None else sys.argv[1:])]),
-            "commit": project_commit(), "data_root": str(args.data_root), "task": settings["task"],
-            "checkpoints": record, "wall_s": round(time.perf_counter() - started, 1),
-        }, indent=2))
-
+        write_probe_record(args.output, "open-loop", argv, {
+            "data_root": str(args.data_root), "task": settings["task"], "checkpoints": record,
+            "wall_s": round(time.perf_counter() - started, 1),
+        })
 
 if __name__ == "__main__":
     main()
