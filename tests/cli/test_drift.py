@@ -26,6 +26,17 @@ def test_the_off_path_distance_is_the_largest_joint_gap_to_the_nearest_state_of_
     np.testing.assert_allclose(off_path_distances(states, path), [0.0, 0.3, 0.5, 3.0])
 
 
+def test_the_nearest_demonstration_is_the_one_an_episode_follows():
+    from lerobot_kadp.diagnostics.drift import nearest_demonstration
+
+    demonstrations = {0: np.array([[0.0, 0.0], [1.0, 0.0]]), 7: np.array([[0.0, 2.0], [1.0, 2.0]])}
+    follows_seven = np.array([[0.1, 2.0], [0.9, 2.1], [0.5, 1.0]])
+    found = nearest_demonstration(follows_seven, demonstrations)
+    assert found["nearest_demonstration_seed"] == 7
+    assert found["median_off_nearest_demonstration"] == pytest.approx(0.1)
+    assert found["median_off_demonstrations"] == pytest.approx(0.1)
+
+
 def test_a_clean_recording_lies_on_the_path_and_a_checkpoints_episode_is_measured(pick_recording, tmp_path):
     checkpoint = save_tiny_checkpoint(tmp_path / "pretrained_model", num_points=RECORDED_POINTS)
     output = tmp_path / "drift.json"
@@ -40,6 +51,10 @@ def test_a_clean_recording_lies_on_the_path_and_a_checkpoints_episode_is_measure
     assert row["seed"] == seed and isinstance(row["success"], bool) and row["steps"] > 1
     assert 0.0 <= row["median_off_path"] <= row["max_off_path"] and len(row["median_off_path_by_third"]) == 3
     assert (row["first_step_outside_band"] is None) == (row["steps_outside_band"] == 0)
+    # every recorded demonstration counts: the nearest of all is no farther than its own seed's path
+    assert row["nearest_demonstration_seed"] in json.loads((pick_recording / "kadp_collect.json").read_text())[
+        "kept_seeds"]
+    assert row["median_off_demonstrations"] <= row["median_off_nearest_demonstration"] <= row["median_off_path"] + 1e-4
     summary = record["checkpoints"][str(checkpoint)]["summary"]
     assert summary["episodes"] == 1 and summary["successes"] == int(row["success"])
 

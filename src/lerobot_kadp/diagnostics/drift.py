@@ -18,7 +18,10 @@ steps, the median and the largest distance, and the first step at which it passe
 (by default the largest distance the recording's own episodes reach on the seeds probed, at
 least :data:`MIN_BAND`: what the demonstrations covered). A checkpoint whose failures leave the
 band long before they end drifts off what it was shown; one whose failures stay inside it fails
-on states it was shown.
+on states it was shown. Each checkpoint episode also gives its distance to the nearest recorded
+state of *any* demonstration of the recording, and the demonstration it follows most closely: an
+episode far from its own seed's path but close to another seed's demonstration replays another
+scene's motion (it misreads the scene) rather than wandering off every demonstration.
 
     kadp-diagnose drift DATA_ROOT CHECKPOINT [CHECKPOINT ...] --seeds 0-4 --output drift.json
 
@@ -66,6 +69,24 @@ def expert_path(env: Any, task: str, seed: int, joints: int) -> np.ndarray:
     if not episode.success:
         raise RuntimeError(f"the {task} expert fails on seed {seed}: no reference path")
     return np.asarray([observation["agent_pos"][:joints] for observation in episode.observations], dtype=np.float64)
+
+
+def nearest_demonstration(states: np.ndarray, demonstrations: dict[int, np.ndarray]) -> dict[str, Any]:
+    """How far ``states`` lie from every recorded demonstration at once, and which one they follow.
+
+    ``demonstrations`` maps a seed to its recorded arm-joint states. Per step, the distance to the
+    nearest recorded state of any of them; ``nearest_demonstration_seed`` is the seed whose states
+    are closest over the episode (the median distance), so an episode that replays another scene's
+    demonstration shows it.
+    """
+    seeds = list(demonstrations)
+    per_demo = np.stack([off_path_distances(states, demonstrations[seed]) for seed in seeds])
+    medians = np.median(per_demo, axis=1)
+    return {
+        "median_off_demonstrations": round(float(np.median(per_demo.min(axis=0))), 4),
+        "nearest_demonstration_seed": seeds[int(np.argmin(medians))],
+        "median_off_nearest_demonstration": round(float(medians.min()), 4),
+    }
 
 
 def episode_row(distances: np.ndarray, band: float, **fields: Any) -> dict[str, Any]:
@@ -175,9 +196,10 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         reference_env.close()
     episode_of_seed = {seed: index for index, seed in enumerate(progress["kept_seeds"])}
-    demonstrated = [seed for seed in seeds if seed in episode_of_seed]
-    states = recorded_states(args.data_root, [episode_of_seed[seed] for seed in demonstrated], joints)
-    demo_distances = {seed: off_path_distances(states[episode_of_seed[seed]], paths[seed]) for seed in demonstrated}
+    recorded = recorded_states(args.data_root, list(range(len(episode_of_seed))), joints)
+    demonstrations = {seed: recorded[episode] for seed, episode in episode_of_seed.items()}
+    demo_distances = {seed: off_path_distances(demonstrations[seed], paths[seed]) for seed in seeds
+                      if seed in demonstrations}
     covered = max((float(d.max()) for d in demo_distances.values()), default=0.0)
     band = args.band if args.band is not None else max(covered, MIN_BAND)
     record: dict[str, Any] = {
@@ -194,7 +216,8 @@ def main(argv: list[str] | None = None) -> None:
             rows = []
             for seed in seeds:
                 states, success = closed_loop_states(policy, pre, post, env_pre, env, seed, joints)
-                rows.append(episode_row(off_path_distances(states, paths[seed]), band, seed=seed, success=success))
+                rows.append(episode_row(off_path_distances(states, paths[seed]), band, seed=seed, success=success,
+                                        **nearest_demonstration(states, demonstrations)))
                 print(json.dumps({"checkpoint": path, **rows[-1]}), flush=True)
             record["checkpoints"][path] = {"summary": checkpoint_summary(rows), "episodes": rows}
             print(json.dumps({"checkpoint": path, **record["checkpoints"][path]["summary"]}), flush=True)
