@@ -5,6 +5,7 @@
     kadp-diagnose demo-fit DATA_ROOT CHECKPOINT [CHECKPOINT ...] --samples 160
     kadp-diagnose drift DATA_ROOT CHECKPOINT [CHECKPOINT ...] --seeds 0-4
     kadp-diagnose grasp-tolerance --task SO101PickCube-v0 --seeds 1000-1019 --offsets 0,0 8,0 0,5
+    kadp-diagnose input-swap DATA_ROOT CHECKPOINT [CHECKPOINT ...] --pairs 2-17,3-10 --steps 5,15,25
     kadp-diagnose open-loop DATA_ROOT CHECKPOINT [CHECKPOINT ...] --episodes 0-4
     kadp-diagnose pose-space-round-trip DATA_ROOT --task PutCubeInCabinet-v0 --action-space ee
     kadp-diagnose push-button-phase-error CHECKPOINT DATA_ROOT --episodes 5
@@ -21,6 +22,7 @@ PROBES: dict[str, tuple[str, str]] = {
     "demo-fit": ("demo_fit", "KADP checkpoints' training loss on the same recorded frames and noise"),
     "drift": ("drift", "how far checkpoints' closed-loop episodes stray from the expert's path"),
     "grasp-tolerance": ("grasp_tolerance", "how far off a cube task's expert may grasp before the pick fails"),
+    "input-swap": ("input_swap", "which input (arm state, each camera, the cloud) decides checkpoints' actions"),
     "open-loop": ("open_loop", "checkpoints' actions along their demonstrations, recorded vs rendered frames"),
     "pose-space-round-trip": ("pose_space_round_trip", "demonstrations replayed through DP3-EE / DP3-ERJ's IK"),
     "push-button-phase-error": ("push_button_phase_error", "where a PushButtonElbow policy departs from its demos"),
