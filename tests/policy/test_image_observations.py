@@ -229,6 +229,7 @@ def test_a_shared_encoder_needs_one_frame_shape():
         ({"image_crop_ratio": 0.0}, r"image_crop_ratio must be in \(0, 1\]"),
         ({"image_resize_shape": [0, 64]}, "image_resize_shape must be"),
         ({"optimizer_lr_backbone": 0.0}, "optimizer_lr_backbone must be a learning rate > 0"),
+        ({"image_camera_dropout": 1.0}, r"image_camera_dropout must be a probability in \[0, 1\)"),
     ],
 )
 def test_bad_image_settings_are_refused_when_the_config_is_made(overrides, message):
@@ -286,6 +287,32 @@ def test_the_tokens_depend_on_the_frames(panda):
     assert tokens.shape == (BATCH, 3 * 2, 32)  # state + two cameras, two steps each
     other = encoder(clouds, states, policy._image_inputs(with_frames(observation(panda), seed=1)))
     assert not torch.allclose(tokens[:, 2:], other[:, 2:]) and torch.equal(tokens[:, :2], other[:, :2])
+
+
+def test_camera_dropout_zeroes_whole_cameras_of_some_training_samples_and_none_at_inference(panda):
+    policy = camera_policy(image_camera_dropout=0.5, image_crop_ratio=1.0)  # no crop: train and eval frames alike
+    batch = with_frames(observation(panda))
+    clouds, states, _ = policy._observation_inputs(batch)
+    images = policy._image_inputs(batch)
+    encoder = policy.model.observation_encoder
+    slots = encoder.slot_embedding.detach()
+    with torch.no_grad():
+        full = (encoder.eval()(clouds, states, images) - slots)[:, 2:]  # the camera tokens: front's two steps, wrist's
+        torch.manual_seed(0)
+        dropped = (encoder.train()(clouds, states, images) - slots)[:, 2:]
+    per_camera = dropped.reshape(BATCH, 2, 2, -1)
+    zeroed = per_camera.abs().amax(dim=(2, 3)) == 0
+    kept = torch.isclose(per_camera, full.reshape(BATCH, 2, 2, -1), atol=1e-6).all(dim=3).all(dim=2)
+    assert bool((zeroed ^ kept).all()), "each sample's camera is either read whole or dropped whole"
+    assert zeroed.any() and kept.any()
+    with torch.no_grad():
+        torch.testing.assert_close(encoder.eval()(clouds, states, images)[:, 2:] - slots[2:], full)
+
+
+def test_camera_dropout_needs_a_camera():
+    config = KADPConfig(device="cpu", image_camera_dropout=0.3, **features(with_cloud=True))
+    with pytest.raises(ValueError, match="image_camera_dropout=0.3 drops camera tokens in training, but this policy reads no camera"):
+        config.validate_features()
 
 
 def test_cloud_and_cameras_together(panda):

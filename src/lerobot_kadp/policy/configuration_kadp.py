@@ -217,6 +217,11 @@ class KADPConfig(PreTrainedConfig):
             keypoints, as LeRobot's diffusion policy reads images) or ``feature_map`` (one
             token per cell of the trunk's feature map, as ACT reads them: 36 per camera and
             step for 86 x 86 crops and a three-stage trunk).
+        image_camera_dropout: probability that a training sample loses one camera's tokens (each
+            camera drawn on its own), so that the policy learns to act from every camera rather
+            than from one (a policy that reads only the wrist camera replays the demonstration
+            whose view it recognises: ``docs/results/cameras_and_lerobot_policies.md``); 0 draws
+            nothing. Inference always reads every camera.
 
     What it was trained on (written at training time from the dataset; checked when the policy
     is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
@@ -273,6 +278,7 @@ class KADPConfig(PreTrainedConfig):
     image_keypoints: int = 32
     image_trunk_stages: int = 4
     image_tokens: str = "keypoints"
+    image_camera_dropout: float = 0.0
 
     # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
     trained_tasks: tuple[str, ...] | None = None
@@ -447,6 +453,9 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"image_keypoints must be >= 1, got {self.image_keypoints}")
         if self.image_trunk_stages not in TRUNK_STAGES:
             raise SettingError(f"image_trunk_stages must be one of {list(TRUNK_STAGES)}, got {self.image_trunk_stages}")
+        if not 0.0 <= self.image_camera_dropout < 1.0:
+            raise SettingError(f"image_camera_dropout must be a probability in [0, 1) (0: every camera always read), "
+                               f"got {self.image_camera_dropout}")
         if self.image_tokens not in IMAGE_TOKENS:
             raise SettingError(f"image_tokens must be one of {list(IMAGE_TOKENS)}, got {self.image_tokens!r}")
 
@@ -606,6 +615,11 @@ class KADPConfig(PreTrainedConfig):
             raise ValueError(
                 f"optimizer_lr_backbone={self.optimizer_lr_backbone:g} sets the camera trunks' learning rate, but this "
                 f"policy reads no camera; leave it unset (input features: {sorted(inputs)})"
+            )
+        elif self.image_camera_dropout > 0:
+            raise ValueError(
+                f"image_camera_dropout={self.image_camera_dropout:g} drops camera tokens in training, but this "
+                f"policy reads no camera; leave it at 0 (input features: {sorted(inputs)})"
             )
         outputs = self.output_features or {}
         if ACTION in outputs and tuple(outputs[ACTION].shape) != (expected,):

@@ -49,14 +49,20 @@ class KADPObservationEncoder(nn.Module):
         pointcloud: whether the point cloud is read (its encoder exists only then).
         camera_keys / camera_settings: the cameras read and their encoders' settings (none: no camera).
         shared_image_encoder: one image encoder for every camera, else one each.
+        camera_dropout: in training, each sample loses each camera's tokens (all its steps, set to
+            zero before the slot embedding) with this probability, on its own draw per camera; a
+            policy then cannot act on one camera alone. 0 (the default) draws nothing; at
+            inference every camera is read.
     """
 
     def __init__(
         self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int,
         pointcloud: bool = True, camera_keys: tuple[str, ...] = (),
         camera_settings: tuple[ImageEncoderSettings, ...] = (), shared_image_encoder: bool = True,
+        camera_dropout: float = 0.0,
     ) -> None:
         super().__init__()
+        self.camera_dropout = camera_dropout
         # Creation order is kept so that a point-cloud policy draws the same initial weights as before
         # cameras existed: point encoder, state encoder, slot embedding, and only then the cameras.
         self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim) if pointcloud else None
@@ -88,8 +94,19 @@ class KADPObservationEncoder(nn.Module):
             raise ValueError("this policy reads no point cloud; got one (pass None)")
         tokens.append(self.state_encoder(states))
         if self.camera_encoders is not None:
-            tokens.append(self.camera_encoders(images or {}))
+            camera_tokens = self.camera_encoders(images or {})
+            if self.training and self.camera_dropout > 0:
+                camera_tokens = self._drop_cameras(camera_tokens)
+            tokens.append(camera_tokens)
         return torch.cat(tokens, dim=1) + self.slot_embedding
+
+    def _drop_cameras(self, tokens: Tensor) -> Tensor:
+        """(B, camera tokens, D) with each sample's tokens of each camera zeroed with probability
+        ``camera_dropout`` (the tokens are camera-major: every step of one camera, then the next)."""
+        batch, cameras = tokens.shape[0], len(self.camera_encoders.camera_keys)
+        kept = (torch.rand(batch, cameras, device=tokens.device) >= self.camera_dropout).to(tokens.dtype)
+        per_camera = tokens.reshape(batch, cameras, -1, tokens.shape[-1])
+        return (per_camera * kept[:, :, None, None]).reshape(tokens.shape)
 
 
 class KADPModel(nn.Module):
@@ -112,7 +129,7 @@ class KADPModel(nn.Module):
             state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim,
             pointcloud=config.uses_pointcloud, camera_keys=camera_keys,
             camera_settings=config.camera_encoder_settings() if camera_keys else (),
-            shared_image_encoder=config.image_shared_encoder,
+            shared_image_encoder=config.image_shared_encoder, camera_dropout=config.image_camera_dropout,
         )
         self.unet = CrossAttentionUNet1D(
             action_space.dim + 1, config.encoder_out_dim, config.down_dims,
