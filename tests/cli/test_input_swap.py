@@ -33,8 +33,7 @@ class WristFollower:
     brightness on every joint: only the wrist camera decides where it goes."""
 
     def __init__(self, joints: int) -> None:
-        features = {"observation.state": None, FRONT: None, WRIST: None}
-        self.config = SimpleNamespace(type="wrist_follower", n_obs_steps=1, input_features=features)
+        self.config = SimpleNamespace(type="wrist_follower", n_obs_steps=1, image_features={FRONT: None, WRIST: None})
         self.joints = joints
 
     def reset(self) -> None:

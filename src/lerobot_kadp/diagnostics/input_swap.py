@@ -37,7 +37,7 @@ import torch
 
 from lerobot_kadp.diagnostics.checkpoint_loading import load_as_lerobot_eval
 from lerobot_kadp.diagnostics.closed_loop import parse_seeds
-from lerobot_kadp.diagnostics.open_loop import observed_keys, recording_env_config, recording_settings
+from lerobot_kadp.diagnostics.open_loop import recording_env_config, recording_settings
 from lerobot_kadp.diagnostics.probe_record import write_probe_record
 
 STATE = "state"
@@ -69,13 +69,13 @@ def parse_pairs(text: str) -> list[tuple[int, int]]:
 def read_inputs(policy: Any) -> tuple[str, ...]:
     """The observation inputs besides the state that ``policy`` acts on: for KADP the cameras and the
     cloud it reads (a camera policy trained on a recording that also holds a cloud lists the cloud
-    among its features but ignores it), for another policy every camera and cloud feature."""
+    among its features but ignores it), for another LeRobot policy its image features."""
     from lerobot_kadp.feature_keys import POINTCLOUD_KEY
 
     config = policy.config
     if config.type == "kadp":
         return (*config.camera_keys, *((POINTCLOUD_KEY,) if config.uses_pointcloud else ()))
-    return observed_keys(policy)
+    return tuple(sorted(config.image_features))
 
 
 def swap_score(mixed: np.ndarray, intent_a: np.ndarray, intent_b: np.ndarray) -> float:
