@@ -113,13 +113,15 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP node5": ("--policy.nodes=node5",),
     "KADP node3": ("--policy.nodes=node3",),
     "KADP-RGB": ("--policy.observation=cameras",),
+    "KADP-RGB-Front": ("--policy.observation=cameras", "--policy.cameras=[front]"),
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
     "LeRobot-Diffusion": _LEROBOT_DIFFUSION,
     "LeRobot-Diffusion-16-8": (*_LEROBOT_DIFFUSION, "--policy.horizon=16", "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
-alone, and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
+alone (``KADP-RGB-Front``: KADP reading the front camera of the two recorded), and LeRobot's own
+``act`` and ``diffusion``, as lerobot-train policy flags.
 
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
 machines: ACT predicts 20 steps (2 s at 10 Hz, as its 100 steps are 2 s at ALOHA's 50 Hz) and
@@ -133,7 +135,7 @@ CAMERAS: tuple[str, ...] = ("front", "wrist")
 """The cameras the camera variants record and read: a fixed front view and one on the hand,
 as LeRobot users mount them (96 x 96 pixels each)."""
 
-CAMERA_VARIANTS = frozenset({"KADP-RGB", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
+CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
 """Variants trained on demonstrations recorded with :data:`CAMERAS` (and the cloud, the same
 episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 
