@@ -114,11 +114,15 @@ class IntentReader:
         self.history = steps
         self.stacked_keys = (ARM_FEATURES_KEY,) if policy.config.type == "kadp" else ()
         self.joints = int(dataset.meta.features["action"]["shape"][0]) - 1  # the last channel is the gripper
+        self._frames: dict[int, dict[str, Any]] = {}  # each recorded frame decoded once
 
     def _frame(self, episode: int, step: int) -> dict[str, Any]:
         bounds = self.dataset.meta.episodes[episode]
         start, end = int(bounds["dataset_from_index"]), int(bounds["dataset_to_index"])
-        return self.dataset[min(start + max(step, 0), end - 1)]
+        index = min(start + max(step, 0), end - 1)
+        if index not in self._frames:
+            self._frames[index] = self.dataset[index]
+        return self._frames[index]
 
     def episode_length(self, episode: int) -> int:
         bounds = self.dataset.meta.episodes[episode]
