@@ -218,9 +218,7 @@ class KADPConfig(PreTrainedConfig):
             token per cell of the trunk's feature map, as ACT reads them: 36 per camera and
             step for 86 x 86 crops and a three-stage trunk).
         image_camera_dropout: probability that a training sample loses one camera's tokens (each
-            camera drawn on its own), so that the policy learns to act from every camera rather
-            than from one (a policy that reads only the wrist camera replays the demonstration
-            whose view it recognises: ``docs/results/cameras_and_lerobot_policies.md``); 0 draws
+            camera drawn on its own), so that the policy cannot act on one camera alone; 0 draws
             nothing. Inference always reads every camera.
 
     What it was trained on (written at training time from the dataset; checked when the policy
