@@ -116,13 +116,15 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP-RGB-Front": ("--policy.observation=cameras", "--policy.cameras=[front]"),
     "KADP-RGB-Dropout": ("--policy.observation=cameras", "--policy.image_camera_dropout=0.5"),
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
+    "Joint-RGB-Front": ("--policy.action_space=joint", "--policy.observation=cameras", "--policy.cameras=[front]"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
     "LeRobot-Diffusion": _LEROBOT_DIFFUSION,
     "LeRobot-Diffusion-16-8": (*_LEROBOT_DIFFUSION, "--policy.horizon=16", "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
 alone (``KADP-RGB-Front``: KADP reading the front camera of the two recorded;
-``KADP-RGB-Dropout``: both cameras, each hidden from half the training samples), and LeRobot's own
+``KADP-RGB-Dropout``: both cameras, each hidden from half the training samples;
+``Joint-RGB-Front``: the joint baseline on the front camera), and LeRobot's own
 ``act`` and ``diffusion``, as lerobot-train policy flags.
 
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
@@ -137,7 +139,7 @@ CAMERAS: tuple[str, ...] = ("front", "wrist")
 """The cameras the camera variants record and read: a fixed front view and one on the hand,
 as LeRobot users mount them (96 x 96 pixels each)."""
 
-CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "KADP-RGB-Dropout", "Joint-RGB", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
+CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "KADP-RGB-Dropout", "Joint-RGB", "Joint-RGB-Front", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
 """Variants trained on demonstrations recorded with :data:`CAMERAS` (and the cloud, the same
 episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 
