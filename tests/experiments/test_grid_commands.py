@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from lerobot_kadp.experiments.grid import Cell, data_folder, grid, quickstart_command
-from lerobot_kadp.experiments.recipes import CAMERA_VARIANTS, CAMERAS, VARIANTS
+from lerobot_kadp.experiments.recipes import CAMERA_VARIANTS, VARIANTS, recorded_cameras
 
 
 def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordings(tmp_path):
@@ -16,7 +16,7 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
     command = quickstart_command(tmp_path, act, {"steps": 10, "batch_size": 8})
     assert command[command.index("--batch-size") + 1] == "8"
     assert Path(command[0]).name == "kadp-quickstart"
-    assert command[command.index("--cameras") + 1] == ",".join(CAMERAS)
+    assert command[command.index("--cameras") + 1] == "front,wrist"
     assert command[command.index("--data") + 1] == str(data_folder(tmp_path, act))
     assert "--policy-arg=--policy.type=act" in command and command[command.index("--steps") + 1] == "10"
     assert "--cameras" not in quickstart_command(tmp_path, cloud, {})
@@ -24,6 +24,18 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
     assert noisy[noisy.index("--action-noise") + 1] == "0.03"
     # A cell run again continues the training its killed launch left (same command), else replaces it.
     assert {"--resume-training", "--overwrite-training"} <= set(command) and "--reuse-training" not in command
+
+
+def test_the_fixed_camera_variants_read_the_camera_their_task_records():
+    """Where the cabinet hides the cube from the front camera, the recording and the policy take the overview."""
+    assert recorded_cameras("PushButtonElbow-v0") == ("front", "wrist")
+    assert recorded_cameras("PutCubeInCabinet-v0") == ("overview", "wrist")
+    for task, camera in (("PushButtonElbow-v0", "front"), ("PutCubeInCabinet-v0", "overview")):
+        for variant in ("KADP-RGB-Front", "Joint-RGB-Front"):
+            command = quickstart_command(Path("grid"), Cell(task, variant, 1000), {})
+            assert command[command.index("--cameras") + 1] == f"{camera},wrist"
+            assert f"--policy-arg=--policy.cameras=[{camera}]" in command
+            assert not any("{" in arg for arg in command)
 
 
 def test_every_camera_variant_is_a_known_variant_and_the_grid_accepts_it():

@@ -45,10 +45,11 @@ from lerobot_kadp.data.safe_files import (
 )
 from lerobot_kadp.experiments.recipes import (
     CAMERA_VARIANTS,
-    CAMERAS,
     PAPER_REAL_ROBOT,
     RECIPES,
     VARIANTS,
+    recorded_cameras,
+    variant_flags,
     variant_slug,
 )
 from lerobot_kadp.experiments.training_checkpoints import resumable_checkpoint
@@ -105,7 +106,7 @@ def training_finished(output: Path, cell: Cell) -> bool:
 
 def data_folder(output: Path, cell: Cell) -> Path:
     """The cell's demonstrations: one recording per task shared by its cells, the camera
-    variants' with :data:`CAMERAS` beside the cloud (the same episodes: same seeds and expert)."""
+    variants' with :func:`recorded_cameras` beside the cloud (the same episodes: same seeds and expert)."""
     return output / cell.task / ("data_cameras" if cell.variant in CAMERA_VARIANTS else "data")
 
 
@@ -128,10 +129,10 @@ def quickstart_command(
         *(["--reuse-training"] if reuse else ["--resume-training", "--overwrite-training"]),
     ]
     if cell.variant in CAMERA_VARIANTS:
-        command += ["--cameras", ",".join(CAMERAS)]
+        command += ["--cameras", ",".join(recorded_cameras(cell.task))]
     for name, value in overrides.items():
         command += [flags[name], str(value)]
-    return command + [f"--policy-arg={flag}" for flag in VARIANTS[cell.variant]]
+    return command + [f"--policy-arg={flag}" for flag in variant_flags(cell.variant, cell.task)]
 
 
 def quickstart_result_path(output: Path, cell: Cell) -> Path:

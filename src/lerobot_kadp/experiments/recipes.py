@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from gym_kadp.scene import WRIST_CAMERA
+
 
 @dataclass(frozen=True)
 class TaskRecipe:
@@ -37,6 +39,9 @@ class TaskRecipe:
             frames, in place of ``steps`` and ``batch_size``. A ResNet-18 over two 96 x 96
             cameras costs 1-2 s per step of batch 8 on one CPU core, so 3000 steps of 8 keep such
             a run within 90 minutes there; every camera cell in ``docs/results/`` was trained so.
+        fixed_camera: the fixed view the camera variants record beside the wrist camera (see
+            :func:`recorded_cameras`): one that sees the task's objects at the start of an
+            episode, as a user would mount it. ``front`` unless the scene hides them from it.
     """
 
     episodes: int = 20
@@ -51,6 +56,7 @@ class TaskRecipe:
     inference_steps: int | None = None
     camera_steps: int = 3000
     camera_batch_size: int = 8
+    fixed_camera: str = "front"
 
     def training_budget(self, reads_cameras: bool) -> tuple[int, int]:
         """(steps, batch size) the recipe trains with: its camera budget when the policy reads frames."""
@@ -78,8 +84,9 @@ RECIPES: dict[str, TaskRecipe] = {
                                 inference_steps=PUBLISHED_INFERENCE_STEPS),
     "PushButtonElbow-v0": TaskRecipe(),
     "OpenDoor-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
+    # The cabinet stands between the front camera and the cube: the overview sees both.
     "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6)),
-                                      inference_steps=PUBLISHED_INFERENCE_STEPS),
+                                      inference_steps=PUBLISHED_INFERENCE_STEPS, fixed_camera="overview"),
     "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
@@ -102,6 +109,10 @@ def recipe_for(task: str) -> TaskRecipe:
     return RECIPES[task]
 
 
+FIXED_CAMERA_FIELD = "{fixed_camera}"
+"""Placeholder in a variant's flags for the task's :attr:`TaskRecipe.fixed_camera`
+(:func:`variant_flags` fills it in)."""
+
 _LEROBOT_DIFFUSION = ("--policy.type=diffusion", "--policy.down_dims=[64,128,256]")
 
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -113,18 +124,19 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP node5": ("--policy.nodes=node5",),
     "KADP node3": ("--policy.nodes=node3",),
     "KADP-RGB": ("--policy.observation=cameras",),
-    "KADP-RGB-Front": ("--policy.observation=cameras", "--policy.cameras=[front]"),
+    "KADP-RGB-Front": ("--policy.observation=cameras", f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
     "KADP-RGB-Dropout": ("--policy.observation=cameras", "--policy.image_camera_dropout=0.5"),
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
-    "Joint-RGB-Front": ("--policy.action_space=joint", "--policy.observation=cameras", "--policy.cameras=[front]"),
+    "Joint-RGB-Front": ("--policy.action_space=joint", "--policy.observation=cameras",
+                        f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
     "LeRobot-Diffusion": _LEROBOT_DIFFUSION,
     "LeRobot-Diffusion-16-8": (*_LEROBOT_DIFFUSION, "--policy.horizon=16", "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
-alone (``KADP-RGB-Front``: KADP reading the front camera of the two recorded;
-``KADP-RGB-Dropout``: both cameras, each hidden from half the training samples;
-``Joint-RGB-Front``: the joint baseline on the front camera), and LeRobot's own
+alone (``KADP-RGB-Front``: KADP reading the fixed camera of the two recorded, the front one
+but where the recipe names another; ``KADP-RGB-Dropout``: both cameras, each hidden from half
+the training samples; ``Joint-RGB-Front``: the joint baseline on the fixed camera), and LeRobot's own
 ``act`` and ``diffusion``, as lerobot-train policy flags.
 
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
@@ -135,12 +147,19 @@ LeRobot 0.6's chunk (64 predicted steps, 32 executed); ``LeRobot-Diffusion-16-8`
 original Diffusion Policy's chunk for 10 Hz tasks instead (16 predicted, 8 executed). Both vision
 backbones start from random weights (none can be downloaded here)."""
 
-CAMERAS: tuple[str, ...] = ("front", "wrist")
-"""The cameras the camera variants record and read: a fixed front view and one on the hand,
-as LeRobot users mount them (96 x 96 pixels each)."""
+def recorded_cameras(task: str) -> tuple[str, str]:
+    """The cameras the camera variants record and read on ``task``: its recipe's fixed view and
+    the one on the hand, as LeRobot users mount them (96 x 96 pixels each)."""
+    return (recipe_for(task).fixed_camera, WRIST_CAMERA)
+
+
+def variant_flags(variant: str, task: str) -> list[str]:
+    """The lerobot-train policy flags of ``variant`` on ``task`` (its fixed camera filled in)."""
+    fixed_camera = recipe_for(task).fixed_camera
+    return [flag.replace(FIXED_CAMERA_FIELD, fixed_camera) for flag in VARIANTS[variant]]
 
 CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "KADP-RGB-Dropout", "Joint-RGB", "Joint-RGB-Front", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
-"""Variants trained on demonstrations recorded with :data:`CAMERAS` (and the cloud, the same
+"""Variants trained on demonstrations recorded with :func:`recorded_cameras` (and the cloud, the same
 episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 
 PAPER_REAL_ROBOT: dict[str, dict[str, tuple[int, int]]] = {
