@@ -42,8 +42,13 @@ SO101_CAMERAS: tuple[CameraSpec, ...] = (
     CameraSpec("top", (0.2, 0.0, 0.7), (0.2, 0.0, 0.0), 50.0),
     CameraSpec("back", (-0.25, 0.0, 0.5), (0.2, 0.0, 0.02)),
     CameraSpec("overview", (0.55, 0.45, 0.4), (0.12, 0.0, 0.12), 55.0),
+    CameraSpec("workspace", (0.50, -0.12, 0.36), (0.13, 0.03, 0.06), 48.0),
 )
-"""The Panda's five workspace views and overview, at the SO-101's scale."""
+"""The Panda's five workspace views and overview, at the SO-101's scale, and ``workspace``: a
+fixed RGB camera framing the arm and the table it reaches from the front right, as a desk webcam
+would be set up. At 96 x 96 it shows the 3 cm cube over about 2.5 times the pixels ``front``
+does (a median 75 against 29 at reset) and the button's stand unhidden by the arm; the camera
+recipes of the SO-101 tasks record it (``front`` keeps its place among the depth cameras)."""
 
 PAD_CONTACT_BIT = 2
 """Collision bit of the jaw pads in the shipped model (and of objects meant to be grasped)."""

@@ -41,7 +41,8 @@ class TaskRecipe:
             a run within 90 minutes there; every camera cell in ``docs/results/`` was trained so.
         fixed_camera: the fixed view the camera variants record beside the wrist camera (see
             :func:`recorded_cameras`): one that sees the task's objects at the start of an
-            episode, as a user would mount it. ``front`` unless the scene hides them from it.
+            episode, as a user would mount it. ``front`` unless the scene hides them from it or
+            shows them too small to read at 96 x 96.
     """
 
     episodes: int = 20
@@ -90,8 +91,10 @@ RECIPES: dict[str, TaskRecipe] = {
     "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
-    "SO101PickCube-v0": TaskRecipe(),
-    "SO101PushButtonElbow-v0": TaskRecipe(),
+    # The SO-101's front depth camera shows the cube a few pixels wide at 96 x 96: the
+    # workspace camera frames the table the arm reaches.
+    "SO101PickCube-v0": TaskRecipe(fixed_camera="workspace"),
+    "SO101PushButtonElbow-v0": TaskRecipe(fixed_camera="workspace"),
 }
 """Recipe per experiment task. ``PickCube5-v0`` / ``PickCube13-v0`` are PickCube-v0 under the
 paper's 5- and 13-demonstration protocols (see :func:`env_task`)."""
