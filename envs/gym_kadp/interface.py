@@ -99,12 +99,33 @@ class LazyRenderer:
         self.image_size = image_size
         self._renderer: mujoco.Renderer | None = None
 
-    def frame(self, data: mujoco.MjData, camera: str | mujoco.MjvCamera) -> np.ndarray:
+    def _ready(self) -> mujoco.Renderer:
         if self._renderer is None:
             width, height = self.image_size
             self._renderer = mujoco.Renderer(self._model, height=height, width=width)
-        self._renderer.update_scene(data, camera=camera)
-        return self._renderer.render().copy()
+        return self._renderer
+
+    def frame(self, data: mujoco.MjData, camera: str | mujoco.MjvCamera) -> np.ndarray:
+        renderer = self._ready()
+        renderer.update_scene(data, camera=camera)
+        return renderer.render().copy()
+
+    def posed_frame(self, data: mujoco.MjData, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """A frame from a camera at a world pose, for models whose cameras cannot be edited.
+
+        ``rotation``'s columns are the camera's axes in the world (MuJoCo's convention: it looks
+        along -z, +y up), so the camera may roll, as a free camera cannot; the field of view is
+        the model's free-camera ``vis.global_.fovy``.
+        """
+        renderer = self._ready()
+        free = mujoco.MjvCamera()
+        free.type = mujoco.mjtCamera.mjCAMERA_FREE
+        renderer.update_scene(data, camera=free)
+        for eye in renderer.scene.camera:  # both eyes: a mono frame averages them
+            eye.pos[:] = position
+            eye.forward[:] = -rotation[:, 2]
+            eye.up[:] = rotation[:, 1]
+        return renderer.render().copy()
 
     def close(self) -> None:
         if self._renderer is not None:

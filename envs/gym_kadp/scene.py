@@ -122,17 +122,29 @@ def build_scene(
     return spec, description
 
 
-def _add_wrist_camera(spec: mujoco.MjSpec, description: RobotDescription) -> None:
-    """:data:`WRIST_CAMERA` on the end-effector body: behind the tool centre point, offset
-    sideways by a third of the tool's reach along the frame's x axis, looking at a point a
-    half reach beyond the fingers, the frame's x axis up."""
+WRIST_CAMERA_FOVY_DEGREES = 80.0
+"""Vertical field of view of :data:`WRIST_CAMERA`: wide, as hand-mounted webcams are."""
+
+
+def wrist_camera_pose(description: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
+    """Where :data:`WRIST_CAMERA` sits on the end-effector body: (position, wxyz quaternion) in
+    that body's frame. Behind the tool centre point, offset sideways by a third of the tool's
+    reach along the frame's x axis, looking at a point a half reach beyond the fingers, the
+    frame's x axis up (MuJoCo's camera convention: it looks along its -z axis, +y up)."""
     frame = description.end_effector
+    if frame is None:
+        raise ValueError(f"{description.name} has no end-effector frame to mount a wrist camera on")
     tool = np.asarray(frame.origin, float)
     reach = float(np.linalg.norm(tool))
     approach = tool / reach
     position = 0.45 * tool + reach / 3 * np.asarray(frame.x_axis, float)
     target = tool + 0.5 * reach * approach
-    spec.body(frame.body).add_camera(
-        name=WRIST_CAMERA, pos=list(position), quat=list(look_at_quat(position, target, np.asarray(frame.x_axis))),
-        fovy=80.0,
+    return position, look_at_quat(position, target, np.asarray(frame.x_axis, float))
+
+
+def _add_wrist_camera(spec: mujoco.MjSpec, description: RobotDescription) -> None:
+    """:data:`WRIST_CAMERA` on the end-effector body, at :func:`wrist_camera_pose`."""
+    position, quat = wrist_camera_pose(description)
+    spec.body(description.end_effector.body).add_camera(
+        name=WRIST_CAMERA, pos=list(position), quat=list(quat), fovy=WRIST_CAMERA_FOVY_DEGREES,
     )

@@ -255,3 +255,38 @@ def test_the_kitchen_tasks_robot_has_the_limits_the_env_executes(task):
     # Joint 6 is where the kitchen is tighter than the arm's model.
     assert robot.lower[5] == 0.0 and load_robot("panda").lower[5] < 0.0
     env.close()
+
+
+def test_the_wrist_camera_rides_on_the_hand_as_in_the_other_panda_scenes():
+    """Camera recordings take a fixed and a wrist camera on every task: FrankaKitchen's model has
+    no wrist camera, so the env places one on the hand where the other scenes mount theirs."""
+    from gym_kadp.tasks.pick_cube import PickCubeEnv
+
+    def hand_frame_pose(model, data, position, rotation):
+        hand = model.body("panda0_link7").id
+        hand_rotation = data.xmat[hand].reshape(3, 3)
+        return hand_rotation.T @ (position - data.xpos[hand]), hand_rotation.T @ rotation
+
+    panda = PickCubeEnv(num_points=64, pointcloud_resolution=(16, 16))
+    panda.reset(seed=0)
+    mounted = panda.model.camera("wrist").id
+    expected = hand_frame_pose(panda.model, panda.data, panda.data.cam_xpos[mounted],
+                               panda.data.cam_xmat[mounted].reshape(3, 3))
+    panda.close()
+
+    env = KitchenMicrowaveEnv(obs_type="pixels", pixel_cameras=("front", "wrist"), image_size=(48, 48), **SMALL)
+    try:
+        observation, _ = env.reset(seed=0)
+        before = observation["pixels"]["wrist"].astype(float)
+        assert before.shape == (48, 48, 3) and set(observation["pixels"]) == {"front", "wrist"}
+        for _ in range(2):  # at two arm configurations
+            got = hand_frame_pose(env.model, env.data, *env.wrist_camera_world_pose())
+            assert np.allclose(got[0], expected[0], atol=1e-6) and np.allclose(got[1], expected[1], atol=1e-6)
+            env.data.qpos[6] += 1.0  # turn the hand about its last joint
+            mujoco.mj_forward(env.model, env.data)
+        after = env._render_camera("wrist").astype(float)
+        assert np.abs(after - before).mean() > 10  # the view turned with the hand
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="point-cloud camera 'wrist'"):
+        KitchenMicrowaveEnv(pointcloud_cameras=("front", "wrist"), **SMALL)

@@ -40,7 +40,14 @@ from gym_kadp.base import GRIPPER_CLOSED, GRIPPER_OPEN, HAND_BODIES
 from gym_kadp.control import JointTargetController
 from gym_kadp.interface import ContactMonitor, EpisodeLog, LazyRenderer, action_space, observation_space
 from gym_kadp.pointcloud import RayCastPointCloud
-from gym_kadp.scene import VIDEO_CAMERA, CameraSpec, look_at_quat
+from gym_kadp.scene import (
+    VIDEO_CAMERA,
+    WRIST_CAMERA,
+    WRIST_CAMERA_FOVY_DEGREES,
+    CameraSpec,
+    look_at_quat,
+    wrist_camera_pose,
+)
 from lerobot_kadp.kinematics.registry import get_description
 
 ROBOT_BASE_BODY = "panda0_link0"
@@ -169,9 +176,12 @@ class KitchenTaskEnv(ArmTaskEnv):
         self.render_mode = render_mode
         self.init_joint_noise = float(init_joint_noise)
         self.cameras = {camera.name: camera for camera in cameras}
-        for name in (*pointcloud_cameras, *pixel_cameras):
+        for name in pointcloud_cameras:
             if name not in self.cameras:
-                raise ValueError(f"Unknown camera {name!r}; known: {list(self.cameras)}")
+                raise ValueError(f"Unknown point-cloud camera {name!r}; known: {list(self.cameras)}")
+        for name in pixel_cameras:
+            if name not in self.cameras and name != WRIST_CAMERA:
+                raise ValueError(f"Unknown camera {name!r}; known: {[*self.cameras, WRIST_CAMERA]}")
 
         # Noise-free readings: the velocity conversion and determinism rely on them.
         self.kitchen = KitchenEnv(
@@ -305,7 +315,10 @@ class KitchenTaskEnv(ArmTaskEnv):
 
     # ------------------------------------------------------------------ frames
     def _render_camera(self, name: str) -> np.ndarray:
-        """A frame from a free camera placed at one of our (base-frame) camera poses."""
+        """A frame from a free camera placed at one of our (base-frame) camera poses, or from
+        :data:`~gym_kadp.scene.WRIST_CAMERA` where the other scenes mount it on the hand."""
+        if name == WRIST_CAMERA:
+            return self._render_wrist_camera()
         spec = self.cameras[name]
         position = self.base_position + self.base_rotation @ np.asarray(spec.position)
         look_at = self.base_position + self.base_rotation @ np.asarray(spec.look_at)
@@ -319,6 +332,23 @@ class KitchenTaskEnv(ArmTaskEnv):
         camera.elevation = float(np.degrees(np.arcsin(forward[2] / distance)))
         self.model.vis.global_.fovy = spec.fovy_degrees  # free cameras use the model's fovy
         return self._renderer.frame(self.data, camera)
+
+    def wrist_camera_world_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position, rotation) in the world of :data:`~gym_kadp.scene.WRIST_CAMERA`, mounted at
+        :func:`~gym_kadp.scene.wrist_camera_pose` on the hand as in the other Panda scenes:
+        FrankaKitchen compiles its own model, so the camera follows the hand's pose here."""
+        description = get_description("panda")
+        offset, quat = wrist_camera_pose(description)
+        mounted = np.zeros(9)
+        mujoco.mju_quat2Mat(mounted, quat)
+        hand = self.model.body(description.end_effector.body).id
+        hand_rotation = self.data.xmat[hand].reshape(3, 3)
+        return self.data.xpos[hand] + hand_rotation @ offset, hand_rotation @ mounted.reshape(3, 3)
+
+    def _render_wrist_camera(self) -> np.ndarray:
+        position, rotation = self.wrist_camera_world_pose()
+        self.model.vis.global_.fovy = WRIST_CAMERA_FOVY_DEGREES
+        return self._renderer.posed_frame(self.data, position, rotation)
 
     # ------------------------------------------------------------------ task state
     def _task_info(self) -> dict[str, Any]:
