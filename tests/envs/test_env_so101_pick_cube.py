@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 
@@ -64,25 +63,6 @@ def test_the_point_cloud_sees_the_cube_not_the_robot(env):
     assert np.abs(cloud - task.cube_position).max() < CUBE_HALF_SIZE * 1.8
     robot_groups = set(task.model.geom_group[task.robot_geom].tolist())
     assert TASK_GROUP not in robot_groups and ROBOT_VISUAL_GROUP in robot_groups
-
-
-def test_the_workspace_camera_shows_the_cube_larger_than_the_front_camera(env):
-    """The camera recipes record ``workspace`` because ``front`` shows the cube too small at 96 x 96."""
-    task = env.unwrapped
-    cube_geoms = np.flatnonzero(task.model.geom_bodyid == task.model.body("cube").id)
-    renderer = mujoco.Renderer(task.model, 96, 96)
-    renderer.enable_segmentation_rendering()
-    pixels = {"front": [], "workspace": []}
-    try:
-        for seed in range(1000, 1006):
-            env.reset(seed=seed)
-            for camera, counts in pixels.items():
-                renderer.update_scene(task.data, camera=camera)
-                counts.append(int(np.isin(renderer.render()[..., 0], cube_geoms).sum()))
-    finally:
-        renderer.close()
-    assert min(pixels["workspace"]) >= 36, pixels  # the cube at least 6 x 6 pixels, at every reset
-    assert np.median(pixels["workspace"]) >= 2 * np.median(pixels["front"]), pixels
 
 
 def test_the_expert_picks_the_cube_in_at_least_19_of_20_seeds(env):

@@ -29,9 +29,9 @@ def test_point_cloud_and_camera_variants_share_the_same_episodes_in_two_recordin
 def test_the_fixed_camera_variants_read_the_camera_their_task_records():
     """Where the front camera does not show the objects (hidden, or too small), the recording and the policy take another."""
     assert recorded_cameras("PushButtonElbow-v0") == ("front", "wrist")
-    assert recorded_cameras("PutCubeInCabinet-v0") == ("overview", "wrist")
+    assert recorded_cameras("PutCubeInCabinet-v0") == ("workspace", "wrist")
     assert recorded_cameras("SO101PickCube-v0") == ("workspace", "wrist")
-    for task, camera in (("PushButtonElbow-v0", "front"), ("PutCubeInCabinet-v0", "overview"),
+    for task, camera in (("PushButtonElbow-v0", "front"), ("PutCubeInCabinet-v0", "workspace"),
                          ("SO101PushButtonElbow-v0", "workspace")):
         for variant in ("KADP-RGB-Front", "Joint-RGB-Front"):
             command = quickstart_command(Path("grid"), Cell(task, variant, 1000), {})

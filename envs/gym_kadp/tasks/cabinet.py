@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 
 from gym_kadp.base import PandaTaskEnv
-from gym_kadp.scene import TASK_GROUP
+from gym_kadp.scene import DEFAULT_CAMERAS, TASK_GROUP, CameraSpec
 from gym_kadp.tasks.pick_cube import CUBE_HALF_SIZE
 
 CUBE_X_RANGE = (0.38, 0.48)
@@ -54,6 +54,14 @@ RESTING_SPEED = 0.05
 FINGER_BODIES = ("panda0_leftfinger", "panda0_rightfinger")
 GRASP_IMPRATIO = 10.0
 """Friction-to-normal impedance ratio: above 1 makes held objects slip less (MuJoCo docs)."""
+CABINET_CAMERAS: tuple[CameraSpec, ...] = (
+    *DEFAULT_CAMERAS,
+    CameraSpec("workspace", (0.2, -0.45, 0.45), (0.5, 0.0, 0.04), 50.0),
+)
+"""The Panda's cameras and ``workspace``: a fixed RGB camera at the robot's right, above the
+table, that sees the cube's whole range and into the cabinet's opening. The cabinet hides the
+cube from ``front``; ``overview`` shows it over a median 15 pixels of a 96 x 96 frame at reset,
+``workspace`` over 66. The camera recipe of this task records it."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +128,7 @@ class PutCubeInCabinetEnv(PandaTaskEnv):
 
     def __init__(self, **kwargs) -> None:
         self.cabinet = CABINET
+        kwargs.setdefault("cameras", CABINET_CAMERAS)
         super().__init__(**kwargs)
         self._cube_qpos = self.model.jnt_qposadr[self.model.joint("cube_free").id]
         self._cube_qvel = self.model.jnt_dofadr[self.model.joint("cube_free").id]

@@ -85,9 +85,10 @@ RECIPES: dict[str, TaskRecipe] = {
                                 inference_steps=PUBLISHED_INFERENCE_STEPS),
     "PushButtonElbow-v0": TaskRecipe(),
     "OpenDoor-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
-    # The cabinet stands between the front camera and the cube: the overview sees both.
+    # The cabinet stands between the front camera and the cube, the overview shows it 15 pixels
+    # large at 96 x 96: the task's workspace camera sees the cube and the opening from nearer.
     "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6)),
-                                      inference_steps=PUBLISHED_INFERENCE_STEPS, fixed_camera="overview"),
+                                      inference_steps=PUBLISHED_INFERENCE_STEPS, fixed_camera="workspace"),
     "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
