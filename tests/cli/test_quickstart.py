@@ -244,6 +244,25 @@ def test_a_policy_that_reads_the_cameras_trains_on_the_recipes_camera_budget(tmp
     assert budget(*cameras, "--batch-size", "4") == (recipe.camera_steps, 4)
 
 
+def test_a_policy_that_reads_cameras_records_the_recipes_cameras_unless_told_otherwise(tmp_path):
+    """Without --cameras, a camera policy records the task's fixed camera and the wrist camera
+    (the cameras its comparison cells read); a cloud policy records none; '' and a list are the user's."""
+    from lerobot_kadp.cli.quickstart import _parser, _settle_arguments
+    from lerobot_kadp.experiments.recipes import recorded_cameras
+
+    def cameras(task: str, *flags: str) -> tuple[str, ...]:
+        return _settle_arguments(_parser(), ["--task", task, "--output", str(tmp_path), *flags]).cameras
+
+    assert cameras("PushButtonElbow-v0", "--policy-arg=--policy.observation=cameras") == ("front", "wrist")
+    assert cameras("PutCubeInCabinet-v0", "--policy-arg=--policy.observation=both") == recorded_cameras(
+        "PutCubeInCabinet-v0")
+    assert cameras("SO101PickCube-v0", "--policy-arg=--policy.type=act") == ("workspace", "wrist")
+    assert cameras("PushButtonElbow-v0") == ()
+    assert cameras("PushButtonElbow-v0", "--policy-arg=--policy.observation=pointcloud") == ()
+    assert cameras("PushButtonElbow-v0", "--policy-arg=--policy.type=act", "--cameras", "top") == ("top",)
+    assert cameras("PushButtonElbow-v0", "--policy-arg=--policy.observation=cameras", "--cameras", "") == ()
+
+
 
 def test_the_quickstart_reads_batches_with_lerobots_workers_but_leaves_a_core_to_training():
     from lerobot.configs.train import TrainPipelineConfig

@@ -186,9 +186,11 @@ def _parser() -> argparse.ArgumentParser:
                              "--action-noise; default 0)")
     parser.add_argument("--object-point-share", type=float, default=None,
                         help="share of each cloud on the manipulated objects (default: the recipe's, else the task's)")
-    parser.add_argument("--cameras", default="",
+    parser.add_argument("--cameras", default=None,
                         help="comma-separated cameras recorded beside the cloud and rendered at evaluation, e.g. "
-                             "front,wrist (default: none)")
+                             "front,wrist; '' for none (default: none for a policy on the cloud; the task "
+                             "recipe's fixed camera and the wrist camera for one that reads cameras: "
+                             "--policy.observation=cameras or both, LeRobot's act and diffusion)")
     parser.add_argument("--steps", type=int, default=None,
                         help="training steps (default: the recipe's; its camera budget when the policy reads "
                              "--cameras)")
@@ -226,7 +228,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     """Parsed arguments with the task's recipe filled in, refused (exit 2) before any work when wrong."""
-    from lerobot_kadp.experiments.recipes import RECIPES
+    from lerobot_kadp.experiments.recipes import RECIPES, recorded_cameras
 
     args = parser.parse_args(argv)
     bad = [flag for flag in args.policy_arg if not flag.startswith("--policy.")]
@@ -240,6 +242,8 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     types = [flag.split("=", 1)[1] for flag in args.policy_arg if flag.startswith("--policy.type=")]
     args.policy_type = types[-1] if types else "kadp"
     args.policy_arg = [flag for flag in args.policy_arg if not flag.startswith("--policy.type=")]
+    if args.cameras is None:
+        args.cameras = ",".join(recorded_cameras(args.task)) if _asks_for_cameras(args) else ""
     args.cameras = tuple(name for name in args.cameras.split(",") if name)
     for name in ("episodes", "num_points", "eval_episodes", "object_point_share"):
         if getattr(args, name) is None:
@@ -271,6 +275,15 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
         parser.error(f"{args.train_dir} exists; pass --resume-training, --overwrite-training, --reuse-training or "
                      "another --output")
     return args
+
+
+def _asks_for_cameras(args) -> bool:
+    """Whether the policy flags ask for camera frames: LeRobot's own policies (their vision
+    backbones are what they read here) and KADP told to read cameras (``cameras`` or ``both``)."""
+    if args.policy_type != "kadp":
+        return True
+    observation = [flag.split("=", 1)[1] for flag in args.policy_arg if flag.startswith("--policy.observation=")]
+    return bool(observation) and observation[-1] in ("cameras", "both")
 
 
 def _reads_cameras(args) -> bool:
