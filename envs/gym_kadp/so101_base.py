@@ -46,9 +46,9 @@ SO101_CAMERAS: tuple[CameraSpec, ...] = (
 )
 """The Panda's five workspace views and overview, at the SO-101's scale, and ``workspace``: a
 fixed RGB camera framing the arm and the table it reaches from the front right, as a desk webcam
-would be set up. At 96 x 96 it shows the 3 cm cube over about 2.5 times the pixels ``front``
-does (a median 75 against 29 at reset) and the button's stand unhidden by the arm; the camera
-recipes of the SO-101 tasks record it (``front`` keeps its place among the depth cameras)."""
+would be set up, which shows the cube larger than ``front`` and the button's stand unhidden by
+the arm (``docs/tasks.md``). The SO-101 tasks' camera recipes record it; ``front`` keeps its
+place among the depth cameras."""
 
 PAD_CONTACT_BIT = 2
 """Collision bit of the jaw pads in the shipped model (and of objects meant to be grasped)."""

@@ -59,9 +59,9 @@ CABINET_CAMERAS: tuple[CameraSpec, ...] = (
     CameraSpec("workspace", (0.2, -0.45, 0.45), (0.5, 0.0, 0.04), 50.0),
 )
 """The Panda's cameras and ``workspace``: a fixed RGB camera at the robot's right, above the
-table, that sees the cube's whole range and into the cabinet's opening. The cabinet hides the
-cube from ``front``; ``overview`` shows it over a median 15 pixels of a 96 x 96 frame at reset,
-``workspace`` over 66. The camera recipe of this task records it."""
+table, that sees the cube's whole range and into the cabinet's opening, which the cabinet hides
+from ``front`` and ``overview`` shows small (``docs/tasks.md``). The task's camera recipe
+records it."""
 
 
 @dataclass(frozen=True)

@@ -85,15 +85,15 @@ RECIPES: dict[str, TaskRecipe] = {
                                 inference_steps=PUBLISHED_INFERENCE_STEPS),
     "PushButtonElbow-v0": TaskRecipe(),
     "OpenDoor-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
-    # The cabinet stands between the front camera and the cube, the overview shows it 15 pixels
-    # large at 96 x 96: the task's workspace camera sees the cube and the opening from nearer.
+    # The cabinet hides the cube from the front camera and the overview shows it small: the
+    # task's workspace camera sees the cube and the opening from nearer.
     "PutCubeInCabinet-v0": TaskRecipe(steps=6000, workspace=((0.2, -0.35, -0.1), (0.9, 0.35, 0.6)),
                                       inference_steps=PUBLISHED_INFERENCE_STEPS, fixed_camera="workspace"),
     "KitchenMicrowave-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenHingeCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
     "KitchenSlideCabinet-v0": TaskRecipe(inference_steps=PUBLISHED_INFERENCE_STEPS),
-    # The SO-101's front depth camera shows the cube a few pixels wide at 96 x 96: the
-    # workspace camera frames the table the arm reaches.
+    # The SO-101's front camera shows the cube a few pixels wide: the workspace camera frames
+    # the table the arm reaches.
     "SO101PickCube-v0": TaskRecipe(fixed_camera="workspace"),
     "SO101PushButtonElbow-v0": TaskRecipe(fixed_camera="workspace"),
 }
