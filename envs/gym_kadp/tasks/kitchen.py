@@ -209,6 +209,12 @@ class KitchenTaskEnv(ArmTaskEnv):
         # for people to look at; the point clouds are ray-cast and never see lights.
         self.model.light_castshadow[:] = 0
         self._renderer = LazyRenderer(self.model, image_size)
+        description = get_description("panda")
+        offset, quat = wrist_camera_pose(description)
+        mounted = np.zeros(9)
+        mujoco.mju_quat2Mat(mounted, quat)
+        self._wrist_mount = (self.model.body(description.end_effector.body).id, offset, mounted.reshape(3, 3))
+        """(hand body id, camera position and rotation in the hand's frame) of the wrist camera."""
 
         self.controller = JointTargetController(
             self.joint_lower, self.joint_upper, self.velocity_limits, CONTROL_PERIOD, GRIPPER_OPEN, GRIPPER_CLOSED
@@ -337,13 +343,9 @@ class KitchenTaskEnv(ArmTaskEnv):
         """(position, rotation) in the world of :data:`~gym_kadp.scene.WRIST_CAMERA`, mounted at
         :func:`~gym_kadp.scene.wrist_camera_pose` on the hand as in the other Panda scenes:
         FrankaKitchen compiles its own model, so the camera follows the hand's pose here."""
-        description = get_description("panda")
-        offset, quat = wrist_camera_pose(description)
-        mounted = np.zeros(9)
-        mujoco.mju_quat2Mat(mounted, quat)
-        hand = self.model.body(description.end_effector.body).id
+        hand, offset, mounted = self._wrist_mount
         hand_rotation = self.data.xmat[hand].reshape(3, 3)
-        return self.data.xpos[hand] + hand_rotation @ offset, hand_rotation @ mounted.reshape(3, 3)
+        return self.data.xpos[hand] + hand_rotation @ offset, hand_rotation @ mounted
 
     def _render_wrist_camera(self) -> np.ndarray:
         position, rotation = self.wrist_camera_world_pose()
