@@ -309,6 +309,17 @@ def test_camera_dropout_zeroes_whole_cameras_of_some_training_samples_and_none_a
         torch.testing.assert_close(encoder.eval()(clouds, states, images)[:, 2:] - slots[2:], full)
 
 
+def test_camera_dropout_defaults_to_half_for_two_cameras_and_to_none_for_one():
+    assert camera_config().camera_dropout == 0.5
+    assert camera_config(camera_keys=(FRONT,)).camera_dropout == 0.0
+    assert camera_config(image_camera_dropout=0.0).camera_dropout == 0.0
+    assert camera_config(camera_keys=(FRONT,), image_camera_dropout=0.2).camera_dropout == 0.2
+    cloud_only = KADPConfig(device="cpu", **features(with_cloud=True))
+    cloud_only.validate_features()  # an unset dropout is no error on a policy without cameras
+    assert cloud_only.camera_dropout == 0.0
+    assert camera_policy().model.observation_encoder.camera_dropout == 0.5
+
+
 def test_camera_dropout_needs_a_camera():
     config = KADPConfig(device="cpu", image_camera_dropout=0.3, **features(with_cloud=True))
     with pytest.raises(ValueError, match="image_camera_dropout=0.3 drops camera tokens in training, but this policy reads no camera"):

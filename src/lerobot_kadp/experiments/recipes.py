@@ -127,10 +127,10 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP w/o KC": ("--policy.kinematic_constraints=false",),
     "KADP node5": ("--policy.nodes=node5",),
     "KADP node3": ("--policy.nodes=node3",),
-    "KADP-RGB": ("--policy.observation=cameras",),
+    "KADP-RGB": ("--policy.observation=cameras", "--policy.image_camera_dropout=0"),
     "KADP-RGB-Front": ("--policy.observation=cameras", f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
     "KADP-RGB-Dropout": ("--policy.observation=cameras", "--policy.image_camera_dropout=0.5"),
-    "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras"),
+    "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras", "--policy.image_camera_dropout=0"),
     "Joint-RGB-Front": ("--policy.action_space=joint", "--policy.observation=cameras",
                         f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
     "LeRobot-ACT": ("--policy.type=act", "--policy.chunk_size=20", "--policy.n_action_steps=10"),
@@ -138,10 +138,12 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "LeRobot-Diffusion-16-8": (*_LEROBOT_DIFFUSION, "--policy.horizon=16", "--policy.n_action_steps=8"),
 }
 """The paper's method, its baselines and its ablations, KADP and the joint baseline on cameras
-alone (``KADP-RGB-Front``: KADP reading the fixed camera of the two recorded, the front one
-but where the recipe names another; ``KADP-RGB-Dropout``: both cameras, each hidden from half
-the training samples; ``Joint-RGB-Front``: the joint baseline on the fixed camera), and LeRobot's own
-``act`` and ``diffusion``, as lerobot-train policy flags.
+alone (``KADP-RGB`` and ``Joint-RGB``: both recorded cameras, without camera dropout, as their
+cells were trained before a two-camera policy dropped cameras by default; ``KADP-RGB-Front``:
+KADP reading the fixed camera of the two recorded, the front one but where the recipe names
+another; ``KADP-RGB-Dropout``: both cameras, each hidden from half the training samples, the
+default of a two-camera policy; ``Joint-RGB-Front``: the joint baseline on the fixed camera),
+and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
 
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
 machines: ACT predicts 20 steps (2 s at 10 Hz, as its 100 steps are 2 s at ALOHA's 50 Hz) and

@@ -45,6 +45,10 @@ OBSERVATIONS = ("auto", "pointcloud", "cameras", "both")
 """What the policy conditions on; ``auto`` takes what the dataset has (both when it has both)."""
 CAMERA_PREFIX = f"{OBS_IMAGES}."
 """Camera ``<name>`` is the feature ``observation.images.<name>``."""
+DEFAULT_CAMERA_DROPOUT = 0.5
+"""Camera dropout of a policy that reads two or more cameras and sets none: each camera hidden
+from half the training samples, so that the policy cannot act on one view alone (the evidence
+is in ``docs/results/cameras_and_lerobot_policies.md``)."""
 SHARED_ROBOT_TYPES: dict[str, str] = {"so_follower": "so101_follower"}
 """``robot_type`` values LeRobot writes for more than one arm -> the robot type of the built-in arm
 they are read as. LeRobot 0.6 drives ``--robot.type=so100_follower`` and ``so101_follower`` with one
@@ -219,7 +223,8 @@ class KADPConfig(PreTrainedConfig):
             step for 86 x 86 crops and a three-stage trunk).
         image_camera_dropout: probability that a training sample loses one camera's tokens (each
             camera drawn on its own), so that the policy cannot act on one camera alone; 0 draws
-            nothing. Inference always reads every camera.
+            nothing. Unset: ``DEFAULT_CAMERA_DROPOUT`` when the policy reads two or more cameras,
+            0 when it reads one or none (:attr:`camera_dropout`). Inference always reads every camera.
 
     What it was trained on (written at training time from the dataset; checked when the policy
     is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
@@ -276,7 +281,7 @@ class KADPConfig(PreTrainedConfig):
     image_keypoints: int = 32
     image_trunk_stages: int = 4
     image_tokens: str = "keypoints"
-    image_camera_dropout: float = 0.0
+    image_camera_dropout: float | None = None
 
     # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
     trained_tasks: tuple[str, ...] | None = None
@@ -451,7 +456,7 @@ class KADPConfig(PreTrainedConfig):
             raise SettingError(f"image_keypoints must be >= 1, got {self.image_keypoints}")
         if self.image_trunk_stages not in TRUNK_STAGES:
             raise SettingError(f"image_trunk_stages must be one of {list(TRUNK_STAGES)}, got {self.image_trunk_stages}")
-        if not 0.0 <= self.image_camera_dropout < 1.0:
+        if self.image_camera_dropout is not None and not 0.0 <= self.image_camera_dropout < 1.0:
             raise SettingError(f"image_camera_dropout must be a probability in [0, 1) (0: every camera always read), "
                                f"got {self.image_camera_dropout}")
         if self.image_tokens not in IMAGE_TOKENS:
@@ -614,7 +619,7 @@ class KADPConfig(PreTrainedConfig):
                 f"optimizer_lr_backbone={self.optimizer_lr_backbone:g} sets the camera trunks' learning rate, but this "
                 f"policy reads no camera; leave it unset (input features: {sorted(inputs)})"
             )
-        elif self.image_camera_dropout > 0:
+        elif self.image_camera_dropout:
             raise ValueError(
                 f"image_camera_dropout={self.image_camera_dropout:g} drops camera tokens in training, but this "
                 f"policy reads no camera; leave it at 0 (input features: {sorted(inputs)})"
@@ -691,6 +696,14 @@ class KADPConfig(PreTrainedConfig):
         if not self.input_features:
             return ()
         return self._observation_sources(self.input_features)[1]
+
+    @property
+    def camera_dropout(self) -> float:
+        """The camera dropout training applies: ``image_camera_dropout`` when set, else
+        ``DEFAULT_CAMERA_DROPOUT`` for a policy reading two or more cameras and 0 otherwise."""
+        if self.image_camera_dropout is not None:
+            return self.image_camera_dropout
+        return DEFAULT_CAMERA_DROPOUT if len(self.camera_keys) >= 2 else 0.0
 
     def crop_shape_for(self, resized: tuple[int, int]) -> tuple[int, int] | None:
         """The crop (height, width) of a frame of ``resized`` size: ``image_crop_shape``, else

@@ -129,7 +129,7 @@ class KADPModel(nn.Module):
             state_dim, config.n_obs_steps, config.encoder_dims, config.encoder_out_dim,
             pointcloud=config.uses_pointcloud, camera_keys=camera_keys,
             camera_settings=config.camera_encoder_settings() if camera_keys else (),
-            shared_image_encoder=config.image_shared_encoder, camera_dropout=config.image_camera_dropout,
+            shared_image_encoder=config.image_shared_encoder, camera_dropout=config.camera_dropout,
         )
         self.unet = CrossAttentionUNet1D(
             action_space.dim + 1, config.encoder_out_dim, config.down_dims,
