@@ -261,7 +261,7 @@ ACTION_SPACES = {
 
 @pytest.mark.parametrize("name", sorted(ACTION_SPACES))
 def test_every_action_space_trains_and_acts_on_cameras(panda, name):
-    policy = camera_policy(**ACTION_SPACES[name])
+    policy = camera_policy(image_camera_dropout=0.0, **ACTION_SPACES[name])  # every frame read: the trunk gets a gradient
     assert "model.observation_encoder.point_encoder" not in {k.rsplit(".", 2)[0] for k in policy.state_dict()}
     batch = with_frames(training_batch(panda))
     loss, report = policy.forward(batch)
@@ -320,6 +320,54 @@ def test_camera_dropout_defaults_to_half_for_two_cameras_and_to_none_for_one():
     assert camera_policy().model.observation_encoder.camera_dropout == 0.5
 
 
+def _kept_draw(seed: int) -> torch.Tensor:
+    """The (BATCH, 2) cameras a dropout of 0.5 keeps when it is the first draw after ``manual_seed(seed)``."""
+    torch.manual_seed(seed)
+    return torch.rand(BATCH, 2) >= 0.5
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_camera_dropout_sends_only_the_kept_cameras_frames_through_the_trunk(panda, shared):
+    policy = camera_policy(image_camera_dropout=0.5, image_crop_ratio=1.0, image_shared_encoder=shared)
+    batch = with_frames(observation(panda))
+    clouds, states, _ = policy._observation_inputs(batch)
+    images = policy._image_inputs(batch)
+    encoder = policy.model.observation_encoder.train()
+    trunk_frames = []
+    hooks = [camera.trunk.register_forward_hook(lambda module, args, out: trunk_frames.append(args[0].shape[0]))
+             for camera in encoder.camera_encoders.encoders]
+    seed = next(seed for seed in range(100) if 0 < int(_kept_draw(seed).sum()) < 2 * BATCH)  # some kept, not all
+    kept = _kept_draw(seed)
+    torch.manual_seed(seed)
+    tokens = encoder(clouds, states, images) - encoder.slot_embedding.detach()
+    for hook in hooks:
+        hook.remove()
+    # Two observation steps per kept camera, none of a dropped one; an encoder none of whose
+    # frames is kept reads one sample's, zeroed, so that its weights stay in the backward pass.
+    kept_per_encoder = [int(kept.sum())] if shared else [int(column.sum()) for column in kept.T]
+    assert sum(trunk_frames) == sum(2 * max(count, 1) for count in kept_per_encoder)
+    per_camera = tokens[:, 2:].reshape(BATCH, 2, 2, -1)
+    assert torch.equal(per_camera.abs().amax(dim=(2, 3)) > 0, kept)
+    tokens.sum().backward()  # the kept frames' tokens train the trunk
+    assert all(camera.trunk[0].weight.grad is not None for camera in encoder.camera_encoders.encoders)
+
+
+def test_camera_dropout_of_every_camera_still_reaches_every_weight():
+    settings = ImageEncoderSettings(image_shape=(3, SIZE, SIZE), resize_shape=None, crop_shape=(36, 36), keypoints=4)
+    encoders = CameraEncoders((FRONT, WRIST), (settings, settings), out_dim=8, shared=False)
+    frames = {key: torch.rand(2, 2, 3, SIZE, SIZE) for key in (FRONT, WRIST)}
+    tokens = encoders(frames, kept=torch.zeros(2, 2, dtype=torch.bool))
+    assert tokens.shape == (2, 4, 8) and not tokens.any()
+    encoders.eval()  # centre crops: the same frames give the same tokens
+    partly = encoders(frames, kept=torch.tensor([[True, False], [False, False]]))
+    torch.testing.assert_close(partly[:1, :2], encoders(frames)[:1, :2])  # the kept camera as if all were read
+    assert not partly[:, 2:].any() and not partly[1].any()
+    tokens.sum().backward()
+    assert all(parameter.grad is not None for parameter in encoders.parameters())
+    with pytest.raises(ValueError, match=r"kept must be \(batch, cameras\) = \(2, 2\), got \(2, 3\)"):
+        encoders(frames, kept=torch.ones(2, 3, dtype=torch.bool))
+
+
 def test_camera_dropout_needs_a_camera():
     config = KADPConfig(device="cpu", image_camera_dropout=0.3, **features(with_cloud=True))
     with pytest.raises(ValueError, match="image_camera_dropout=0.3 drops camera tokens in training, but this policy reads no camera"):
@@ -362,7 +410,7 @@ def test_select_action_queues_single_frames(panda):
 
 
 def test_the_camera_trunks_train_at_their_own_rate_when_it_is_set(panda):
-    policy = camera_policy(optimizer_lr=1e-3)
+    policy = camera_policy(optimizer_lr=1e-3, image_camera_dropout=0.0)  # every frame read: the trunk gets a gradient
     trunk_names = {name for name, _ in policy.model.named_parameters() if ".trunk." in name and not name.startswith("ema_")}
     assert trunk_names, "the camera encoders have a trunk"
     assert all(isinstance(p, nn.Parameter) for p in policy.get_optim_params()), "unset: one list, as before"

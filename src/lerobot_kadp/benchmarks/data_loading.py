@@ -161,9 +161,25 @@ def run_data_loading_benchmark(
     preprocess_s = time_each(preprocessor, [(batch,) for batch in raw])
     bench = BenchedPolicy("kadp", policy, *preset_optimizer(policy, config), raw, [], preprocessor)
     policy.train()
+    timed = [(warmup + i,) for i in range(steps)]
+    without_dropout = None
+    if policy.config.camera_dropout > 0:
+        # The same policy without camera dropout, stepped call by call beside it: what the
+        # dropped cameras' frames cost when they are encoded anyway.
+        torch.manual_seed(seed)
+        reference_config = KADPConfig(device="cpu", robot=robot, image_camera_dropout=0.0)
+        reference = make_policy(reference_config, ds_meta=dataset.meta)
+        without_dropout = BenchedPolicy("kadp_no_camera_dropout", reference,
+                                        *preset_optimizer(reference, reference_config), raw, [], preprocessor)
+        reference.train()
     for index in range(warmup):
         bench.train_step(index)
-    update_s = time_each(bench.train_step, [(warmup + i,) for i in range(steps)])
+        if without_dropout is not None:
+            without_dropout.train_step(index)
+    if without_dropout is None:
+        update_s, reference_s = time_each(bench.train_step, timed), None
+    else:
+        update_s, reference_s = time_interleaved(bench.train_step, without_dropout.train_step, timed)
 
     per_sample = {"lerobot_reader": summarize_ms(reader_s), "in_memory": summarize_ms(memory_s)}
     if views_s is not None:
@@ -191,6 +207,8 @@ def run_data_loading_benchmark(
                             if "column_views" in per_sample else None),
         "preprocess_per_batch": preprocess,
         "update_per_batch": update,
+        "camera_dropout": policy.config.camera_dropout,
+        "update_per_batch_without_camera_dropout": None if reference_s is None else summarize_ms(reference_s),
         "loading_share_of_update": shares,
         "target_loading_share": TARGET_LOADING_SHARE,
         "seconds": round(time.perf_counter() - started, 1),
@@ -226,4 +244,8 @@ def format_data_loading_table(figures: dict) -> str:
         + f"; in-memory reading "
         f"{'active' if s['in_memory_reading_active'] else 'NOT active (LeRobot path)'}",
     ]
+    reference = figures.get("update_per_batch_without_camera_dropout")
+    if reference is not None:
+        lines.append(f"camera dropout {figures['camera_dropout']:g}: update {update:.1f} ms / batch against "
+                     f"{reference['median_ms']:.1f} without it, interleaved ({update / reference['median_ms']:.2f}x)")
     return "\n".join(lines)

@@ -50,9 +50,9 @@ class KADPObservationEncoder(nn.Module):
         camera_keys / camera_settings: the cameras read and their encoders' settings (none: no camera).
         shared_image_encoder: one image encoder for every camera, else one each.
         camera_dropout: in training, each sample loses each camera's tokens (all its steps, set to
-            zero before the slot embedding) with this probability, on its own draw per camera; a
-            policy then cannot act on one camera alone. 0 (the default) draws nothing; at
-            inference every camera is read.
+            zero before the slot embedding, its frames not encoded) with this probability, on its
+            own draw per camera; a policy then cannot act on one camera alone. 0 (the default)
+            draws nothing; at inference every camera is read.
     """
 
     def __init__(
@@ -94,19 +94,14 @@ class KADPObservationEncoder(nn.Module):
             raise ValueError("this policy reads no point cloud; got one (pass None)")
         tokens.append(self.state_encoder(states))
         if self.camera_encoders is not None:
-            camera_tokens = self.camera_encoders(images or {})
+            kept = None
             if self.training and self.camera_dropout > 0:
-                camera_tokens = self._drop_cameras(camera_tokens)
-            tokens.append(camera_tokens)
+                # Each sample keeps each camera with probability 1 - camera_dropout; a dropped
+                # camera's frames are not encoded, its tokens are zero.
+                cameras = len(self.camera_encoders.camera_keys)
+                kept = torch.rand(states.shape[0], cameras, device=states.device) >= self.camera_dropout
+            tokens.append(self.camera_encoders(images or {}, kept=kept))
         return torch.cat(tokens, dim=1) + self.slot_embedding
-
-    def _drop_cameras(self, tokens: Tensor) -> Tensor:
-        """(B, camera tokens, D) with each sample's tokens of each camera zeroed with probability
-        ``camera_dropout`` (the tokens are camera-major: every step of one camera, then the next)."""
-        batch, cameras = tokens.shape[0], len(self.camera_encoders.camera_keys)
-        kept = (torch.rand(batch, cameras, device=tokens.device) >= self.camera_dropout).to(tokens.dtype)
-        per_camera = tokens.reshape(batch, cameras, -1, tokens.shape[-1])
-        return (per_camera * kept[:, :, None, None]).reshape(tokens.shape)
 
 
 class KADPModel(nn.Module):

@@ -259,6 +259,8 @@ class CameraEncoders(nn.Module):
 
     ``forward`` takes ``{key: (B, T, 3, H, W)}`` and returns ``(B, token_count(T), out_dim)``,
     camera-major: all steps of the first camera (each step's tokens together), then of the next.
+    Given ``kept`` (B, cameras) booleans, it encodes only the kept cameras' frames of each sample
+    and returns zero tokens for the others (camera dropout without the trunk's cost of a dropped view).
     """
 
     def __init__(
@@ -284,14 +286,33 @@ class CameraEncoders(nn.Module):
         """Tokens of ``steps`` observation steps of every camera."""
         return steps * sum(self.tokens_per_frame)
 
-    def forward(self, images: dict[str, Tensor]) -> Tensor:
+    def forward(self, images: dict[str, Tensor], kept: Tensor | None = None) -> Tensor:
         missing = [key for key in self.camera_keys if key not in images]
         if missing:
             raise ValueError(f"missing camera frames {missing}; the policy reads {list(self.camera_keys)}, "
                              f"got {sorted(images)}")
         frames = [images[key] for key in self.camera_keys]
-        if self.shared:  # one pass of the trunk over every camera's frames
-            batch, steps = frames[0].shape[:2]
-            tokens = self.encoders[0](torch.stack(frames, dim=1))  # (B, cameras, T, tokens per frame, D)
-            return tokens.reshape(batch, self.token_count(steps), -1)
-        return torch.cat([encoder(frame).flatten(1, 2) for encoder, frame in zip(self.encoders, frames)], dim=1)
+        batch, steps = frames[0].shape[:2]
+        if kept is not None and tuple(kept.shape) != (batch, len(frames)):
+            raise ValueError(f"kept must be (batch, cameras) = ({batch}, {len(frames)}), got {tuple(kept.shape)}")
+        if self.shared:  # one pass of the trunk over every camera's (kept) frames
+            stacked = torch.stack(frames, dim=1).flatten(0, 1)  # (B cameras, T, 3, H, W), camera-major per sample
+            rows = None if kept is None else kept.reshape(-1)
+            return _encode_rows(self.encoders[0], stacked, rows).reshape(batch, self.token_count(steps), -1)
+        return torch.cat([
+            _encode_rows(encoder, frame, None if kept is None else kept[:, index]).flatten(1, 2)
+            for index, (encoder, frame) in enumerate(zip(self.encoders, frames))
+        ], dim=1)
+
+
+def _encode_rows(encoder: ImageEncoder, frames: Tensor, rows: Tensor | None) -> Tensor:
+    """``encoder``'s tokens of ``frames`` (N, ...), zero where ``rows`` (N booleans) is False; only
+    the kept rows go through the trunk. With no row kept, the first row is encoded and zeroed, so
+    that the encoder's weights still take part in the backward pass (as distributed training needs)."""
+    if rows is None:
+        return encoder(frames)
+    if not bool(rows.any()):
+        nothing = encoder(frames[:1]) * 0
+        return nothing.expand(frames.shape[0], *nothing.shape[1:])
+    read = encoder(frames[rows])
+    return read.new_zeros(frames.shape[0], *read.shape[1:]).index_put((rows.nonzero(as_tuple=True)[0],), read)
