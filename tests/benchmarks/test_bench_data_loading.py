@@ -88,6 +88,9 @@ def test_on_a_camera_recording_the_cli_times_lerobots_video_reading_against_memo
     assert figures["reader_vs_views"] is None and figures["settings"]["in_memory_reading_active"] is True
     assert figures["settings"]["video_keys"] == ["observation.images.front", "observation.images.wrist"]
     assert figures["settings"]["num_points"] == 0
+    # Two cameras: the default camera dropout's update is timed beside the same policy's without it.
+    assert figures["camera_dropout"] == 0.5
+    assert figures["update_per_batch_without_camera_dropout"]["median_ms"] > 0
     assert math.isclose(figures["reader_vs_in_memory"],
                         figures["per_sample"]["lerobot_reader"]["median_ms"] / figures["per_sample"]["in_memory"]["median_ms"])
 
