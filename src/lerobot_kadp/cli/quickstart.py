@@ -277,13 +277,19 @@ def _settle_arguments(parser: argparse.ArgumentParser, argv: list[str] | None):
     return args
 
 
+def _kadp_observation(args) -> str | None:
+    """The ``--policy.observation`` value the policy flags give KADP (the last one wins, as in
+    lerobot-train); None when they give none."""
+    values = [flag.split("=", 1)[1] for flag in args.policy_arg if flag.startswith("--policy.observation=")]
+    return values[-1] if values else None
+
+
 def _asks_for_cameras(args) -> bool:
     """Whether the policy flags ask for camera frames: LeRobot's own policies (their vision
-    backbones are what they read here) and KADP told to read cameras (``cameras`` or ``both``)."""
-    if args.policy_type != "kadp":
-        return True
-    observation = [flag.split("=", 1)[1] for flag in args.policy_arg if flag.startswith("--policy.observation=")]
-    return bool(observation) and observation[-1] in ("cameras", "both")
+    backbones are what they read here) and KADP told to read cameras (``CAMERA_OBSERVATIONS``)."""
+    from lerobot_kadp.policy.configuration_kadp import CAMERA_OBSERVATIONS
+
+    return args.policy_type != "kadp" or _kadp_observation(args) in CAMERA_OBSERVATIONS
 
 
 def _reads_cameras(args) -> bool:
@@ -291,7 +297,7 @@ def _reads_cameras(args) -> bool:
     records some, but KADP told to read the cloud only (``--policy.observation=pointcloud``)."""
     if not args.cameras:
         return False
-    return not (args.policy_type == "kadp" and "--policy.observation=pointcloud" in args.policy_arg)
+    return not (args.policy_type == "kadp" and _kadp_observation(args) == "pointcloud")
 
 
 def _say_waiting(busy: WriterBusyError) -> None:

@@ -43,6 +43,8 @@ ROBOT_SETTINGS = ("nodes", "gripper_max_opening", "workspace_low", "workspace_hi
 """Settings whose unset value the arm's description decides."""
 OBSERVATIONS = ("auto", "pointcloud", "cameras", "both")
 """What the policy conditions on; ``auto`` takes what the dataset has (both when it has both)."""
+CAMERA_OBSERVATIONS = ("cameras", "both")
+"""The :data:`OBSERVATIONS` that insist on camera frames."""
 CAMERA_PREFIX = f"{OBS_IMAGES}."
 """Camera ``<name>`` is the feature ``observation.images.<name>``."""
 DEFAULT_CAMERA_DROPOUT = 0.5
@@ -676,7 +678,7 @@ class KADPConfig(PreTrainedConfig):
                 f"observation={choice!r} needs '{POINTCLOUD_KEY}' ((num_points, 3) in the robot base frame) among the "
                 f"input features; {has_features}" + (" (pass --policy.observation=cameras)" if camera_keys else "")
             )
-        if choice in ("cameras", "both") and not camera_keys:
+        if choice in CAMERA_OBSERVATIONS and not camera_keys:
             raise ValueError(
                 f"observation={choice!r} needs at least one RGB camera '{CAMERA_PREFIX}<name>' ((3, H, W)) among "
                 f"the input features; {has_features}" + (" (pass --policy.observation=pointcloud)" if has_cloud else "")
