@@ -230,6 +230,7 @@ def test_a_shared_encoder_needs_one_frame_shape():
         ({"image_resize_shape": [0, 64]}, "image_resize_shape must be"),
         ({"optimizer_lr_backbone": 0.0}, "optimizer_lr_backbone must be a learning rate > 0"),
         ({"image_camera_dropout": 1.0}, r"image_camera_dropout must be a probability in \[0, 1\)"),
+        ({"state_dropout": -0.1}, r"state_dropout must be a probability in \[0, 1\)"),
     ],
 )
 def test_bad_image_settings_are_refused_when_the_config_is_made(overrides, message):
@@ -307,6 +308,26 @@ def test_camera_dropout_zeroes_whole_cameras_of_some_training_samples_and_none_a
     assert zeroed.any() and kept.any()
     with torch.no_grad():
         torch.testing.assert_close(encoder.eval()(clouds, states, images)[:, 2:] - slots[2:], full)
+
+
+def test_state_dropout_zeroes_the_state_tokens_of_some_training_samples_and_none_at_inference(panda):
+    policy = camera_policy(state_dropout=0.5, image_camera_dropout=0.0, image_crop_ratio=1.0)
+    batch = with_frames(observation(panda))
+    clouds, states, _ = policy._observation_inputs(batch)
+    images = policy._image_inputs(batch)
+    encoder = policy.model.observation_encoder
+    slots = encoder.slot_embedding.detach()
+    with torch.no_grad():
+        full = encoder.eval()(clouds, states, images) - slots
+        torch.manual_seed(0)
+        dropped = encoder.train()(clouds, states, images) - slots
+    state_tokens = dropped[:, :2]  # the arm state's two steps come first in a camera-only policy
+    zeroed = state_tokens.abs().amax(dim=(1, 2)) == 0
+    kept = torch.isclose(state_tokens, full[:, :2], atol=1e-6).all(dim=2).all(dim=1)
+    assert bool((zeroed ^ kept).all()), "each sample's arm state is either read whole or dropped whole"
+    assert zeroed.any() and kept.any()
+    torch.testing.assert_close(dropped[:, 2:], full[:, 2:])  # the cameras are untouched
+    assert camera_policy().model.observation_encoder.state_dropout == 0.0
 
 
 def test_camera_dropout_defaults_to_half_for_two_cameras_and_to_none_for_one():

@@ -130,6 +130,8 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "KADP-RGB": ("--policy.observation=cameras", "--policy.image_camera_dropout=0"),
     "KADP-RGB-Front": ("--policy.observation=cameras", f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
     "KADP-RGB-Dropout": ("--policy.observation=cameras", "--policy.image_camera_dropout=0.5"),
+    "KADP-RGB-Front-StateDropout": ("--policy.observation=cameras", f"--policy.cameras=[{FIXED_CAMERA_FIELD}]",
+                                    "--policy.state_dropout=0.5"),
     "Joint-RGB": ("--policy.action_space=joint", "--policy.observation=cameras", "--policy.image_camera_dropout=0"),
     "Joint-RGB-Front": ("--policy.action_space=joint", "--policy.observation=cameras",
                         f"--policy.cameras=[{FIXED_CAMERA_FIELD}]"),
@@ -142,7 +144,8 @@ alone (``KADP-RGB`` and ``Joint-RGB``: both recorded cameras, without camera dro
 cells were trained before a two-camera policy dropped cameras by default; ``KADP-RGB-Front``:
 KADP reading the fixed camera of the two recorded, the front one but where the recipe names
 another; ``KADP-RGB-Dropout``: both cameras, each hidden from half the training samples, the
-default of a two-camera policy; ``Joint-RGB-Front``: the joint baseline on the fixed camera),
+default of a two-camera policy; ``KADP-RGB-Front-StateDropout``: the fixed camera, the arm state
+hidden from half the training samples; ``Joint-RGB-Front``: the joint baseline on the fixed camera),
 and LeRobot's own ``act`` and ``diffusion``, as lerobot-train policy flags.
 
 LeRobot's policies keep their published defaults except where they do not fit these tasks or
@@ -164,7 +167,7 @@ def variant_flags(variant: str, task: str) -> list[str]:
     fixed_camera = recipe_for(task).fixed_camera
     return [flag.replace(FIXED_CAMERA_FIELD, fixed_camera) for flag in VARIANTS[variant]]
 
-CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "KADP-RGB-Dropout", "Joint-RGB", "Joint-RGB-Front", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
+CAMERA_VARIANTS = frozenset({"KADP-RGB", "KADP-RGB-Front", "KADP-RGB-Dropout", "KADP-RGB-Front-StateDropout", "Joint-RGB", "Joint-RGB-Front", "LeRobot-ACT", "LeRobot-Diffusion", "LeRobot-Diffusion-16-8"})
 """Variants trained on demonstrations recorded with :func:`recorded_cameras` (and the cloud, the same
 episodes as the point-cloud variants'); their cells share ``<task>/data_cameras``."""
 

@@ -227,6 +227,10 @@ class KADPConfig(PreTrainedConfig):
             camera drawn on its own), so that the policy cannot act on one camera alone; 0 draws
             nothing. Unset: ``DEFAULT_CAMERA_DROPOUT`` when the policy reads two or more cameras,
             0 when it reads one or none (:attr:`camera_dropout`). Inference always reads every camera.
+        state_dropout: probability that a training sample loses its arm-state tokens (every
+            observation step), so that the policy must keep reading its cloud or cameras rather
+            than continue the demonstration its arm state recognises; 0 (the default) draws
+            nothing. Inference always reads the state.
 
     What it was trained on (written at training time from the dataset; checked when the policy
     is deployed, see :mod:`lerobot_kadp.policy.deployment_checks`):
@@ -284,6 +288,7 @@ class KADPConfig(PreTrainedConfig):
     image_trunk_stages: int = 4
     image_tokens: str = "keypoints"
     image_camera_dropout: float | None = None
+    state_dropout: float = 0.0
 
     # What it was trained on (see the class docstring); set from the dataset by KADPPolicy.
     trained_tasks: tuple[str, ...] | None = None
@@ -461,6 +466,9 @@ class KADPConfig(PreTrainedConfig):
         if self.image_camera_dropout is not None and not 0.0 <= self.image_camera_dropout < 1.0:
             raise SettingError(f"image_camera_dropout must be a probability in [0, 1) (0: every camera always read), "
                                f"got {self.image_camera_dropout}")
+        if not 0.0 <= self.state_dropout < 1.0:
+            raise SettingError(f"state_dropout must be a probability in [0, 1) (0: the arm state always read), "
+                               f"got {self.state_dropout}")
         if self.image_tokens not in IMAGE_TOKENS:
             raise SettingError(f"image_tokens must be one of {list(IMAGE_TOKENS)}, got {self.image_tokens!r}")
 

@@ -53,16 +53,21 @@ class KADPObservationEncoder(nn.Module):
             zero before the slot embedding, its frames not encoded) with this probability, on its
             own draw per camera; a policy then cannot act on one camera alone. 0 (the default)
             draws nothing; at inference every camera is read.
+        state_dropout: in training, each sample loses its arm-state tokens (all its steps, set to
+            zero before the slot embedding) with this probability, so that the policy keeps
+            reading its cloud or cameras instead of continuing the demonstration its arm state
+            recognises. 0 (the default) draws nothing; at inference the state is always read.
     """
 
     def __init__(
         self, state_dim: int, n_obs_steps: int, encoder_dims: tuple[int, ...], cond_dim: int,
         pointcloud: bool = True, camera_keys: tuple[str, ...] = (),
         camera_settings: tuple[ImageEncoderSettings, ...] = (), shared_image_encoder: bool = True,
-        camera_dropout: float = 0.0,
+        camera_dropout: float = 0.0, state_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.camera_dropout = camera_dropout
+        self.state_dropout = state_dropout
         # Creation order is kept so that a point-cloud policy draws the same initial weights as before
         # cameras existed: point encoder, state encoder, slot embedding, and only then the cameras.
         self.point_encoder = PointCloudEncoder(encoder_dims, cond_dim) if pointcloud else None
@@ -92,7 +97,11 @@ class KADPObservationEncoder(nn.Module):
             tokens.append(self.point_encoder(clouds))
         elif clouds is not None:
             raise ValueError("this policy reads no point cloud; got one (pass None)")
-        tokens.append(self.state_encoder(states))
+        state_tokens = self.state_encoder(states)
+        if self.training and self.state_dropout > 0:
+            kept_state = torch.rand(states.shape[0], 1, 1, device=states.device) >= self.state_dropout
+            state_tokens = state_tokens * kept_state.to(state_tokens.dtype)
+        tokens.append(state_tokens)
         if self.camera_encoders is not None:
             kept = None
             if self.training and self.camera_dropout > 0:
@@ -125,6 +134,7 @@ class KADPModel(nn.Module):
             pointcloud=config.uses_pointcloud, camera_keys=camera_keys,
             camera_settings=config.camera_encoder_settings() if camera_keys else (),
             shared_image_encoder=config.image_shared_encoder, camera_dropout=config.camera_dropout,
+            state_dropout=config.state_dropout,
         )
         self.unet = CrossAttentionUNet1D(
             action_space.dim + 1, config.encoder_out_dim, config.down_dims,
