@@ -290,43 +290,44 @@ def test_the_tokens_depend_on_the_frames(panda):
     assert not torch.allclose(tokens[:, 2:], other[:, 2:]) and torch.equal(tokens[:, :2], other[:, :2])
 
 
-def test_camera_dropout_zeroes_whole_cameras_of_some_training_samples_and_none_at_inference(panda):
-    policy = camera_policy(image_camera_dropout=0.5, image_crop_ratio=1.0)  # no crop: train and eval frames alike
+def _tokens_at_inference_and_in_training(policy: KADPPolicy, panda) -> tuple[torch.Tensor, ...]:
+    """The observation encoder's tokens less the slot embedding on one batch with frames: at
+    inference, in training (after ``manual_seed(0)``) and at inference again."""
     batch = with_frames(observation(panda))
     clouds, states, _ = policy._observation_inputs(batch)
     images = policy._image_inputs(batch)
     encoder = policy.model.observation_encoder
     slots = encoder.slot_embedding.detach()
     with torch.no_grad():
-        full = (encoder.eval()(clouds, states, images) - slots)[:, 2:]  # the camera tokens: front's two steps, wrist's
+        inference = encoder.eval()(clouds, states, images) - slots
         torch.manual_seed(0)
-        dropped = (encoder.train()(clouds, states, images) - slots)[:, 2:]
+        training = encoder.train()(clouds, states, images) - slots
+        again = encoder.eval()(clouds, states, images) - slots
+    return inference, training, again
+
+
+def test_camera_dropout_zeroes_whole_cameras_of_some_training_samples_and_none_at_inference(panda):
+    policy = camera_policy(image_camera_dropout=0.5, image_crop_ratio=1.0)  # no crop: train and eval frames alike
+    inference, training, again = _tokens_at_inference_and_in_training(policy, panda)
+    full, dropped = inference[:, 2:], training[:, 2:]  # the camera tokens: front's two steps, wrist's
     per_camera = dropped.reshape(BATCH, 2, 2, -1)
     zeroed = per_camera.abs().amax(dim=(2, 3)) == 0
     kept = torch.isclose(per_camera, full.reshape(BATCH, 2, 2, -1), atol=1e-6).all(dim=3).all(dim=2)
     assert bool((zeroed ^ kept).all()), "each sample's camera is either read whole or dropped whole"
     assert zeroed.any() and kept.any()
-    with torch.no_grad():
-        torch.testing.assert_close(encoder.eval()(clouds, states, images)[:, 2:] - slots[2:], full)
+    torch.testing.assert_close(again[:, 2:], full)
 
 
 def test_state_dropout_zeroes_the_state_tokens_of_some_training_samples_and_none_at_inference(panda):
     policy = camera_policy(state_dropout=0.5, image_camera_dropout=0.0, image_crop_ratio=1.0)
-    batch = with_frames(observation(panda))
-    clouds, states, _ = policy._observation_inputs(batch)
-    images = policy._image_inputs(batch)
-    encoder = policy.model.observation_encoder
-    slots = encoder.slot_embedding.detach()
-    with torch.no_grad():
-        full = encoder.eval()(clouds, states, images) - slots
-        torch.manual_seed(0)
-        dropped = encoder.train()(clouds, states, images) - slots
+    full, dropped, again = _tokens_at_inference_and_in_training(policy, panda)
     state_tokens = dropped[:, :2]  # the arm state's two steps come first in a camera-only policy
     zeroed = state_tokens.abs().amax(dim=(1, 2)) == 0
     kept = torch.isclose(state_tokens, full[:, :2], atol=1e-6).all(dim=2).all(dim=1)
     assert bool((zeroed ^ kept).all()), "each sample's arm state is either read whole or dropped whole"
     assert zeroed.any() and kept.any()
     torch.testing.assert_close(dropped[:, 2:], full[:, 2:])  # the cameras are untouched
+    torch.testing.assert_close(again, full)
     assert camera_policy().model.observation_encoder.state_dropout == 0.0
 
 
